@@ -1,13 +1,16 @@
-"""evslip-ros against a real ROS 1 master: a slip recording in, slip and grip out.
+"""evslip-ros against a real ROS 1 master: a simulated slip in, slip and grip out.
 
-Starts ``roscore`` on 127.0.0.1 on a free port, the node (this venv's Python; it finds Debian's
-rospy itself) with the ``external`` task, and a player under the system Python that drives the
-stages through the node's ``~start_sampling`` / ``~grasp`` / ``~start_monitoring`` services,
-publishes the recording as ``dvs_msgs/EventArray`` and records what the node publishes. The
-recording is the synthetic one of ``tests/runtime/synthetic.py`` (noise plus a moving edge
-block): a simulated ``lift-slip`` takes ~6 s of simulation per second of events here, which
-would push this test past its budget. Every process started here is
-stopped by its PID in ``finally``. Skipped, with the reason, when ROS 1 is not installed.
+Simulates a short ``lift-slip`` trial with evslip's own simulator (MuJoCo physics, the marker
+seen through the finger, the DAVIS 240C pixel model; seeded, made inside the test run, nothing
+stored): 0.25 s of quiet sampling, then the arm lifts the box with a 3 % grip, too little, and
+the fingers slide along it. Starts ``roscore`` on 127.0.0.1 on a free port, the node (this
+venv's Python; it finds Debian's rospy itself) with the ``external`` task, and a player under
+the system Python that drives the stages through the node's ``~start_sampling`` / ``~grasp`` /
+``~start_monitoring`` services, publishes the simulated events as ``dvs_msgs/EventArray`` and
+records what the node publishes. The node's slip onset must be the window in which the
+in-process pipeline sees the slip start on the same events, and hold the simulator's
+ground-truth slip onset or follow it by at most 30 ms. Every process started here is stopped by its PID in ``finally``.
+Skipped, with the reason, when ROS 1 or the simulator (``mujoco``) is not installed.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evslip.core import DAVIS240C, EventArray
+from evslip.core import EventArray
 from evslip.io.rosbag_writer import serialize_event_array
 from evslip.runtime.pipeline import Pipeline
 from evslip.runtime.runlog import RunLogWriter, read_runlog
@@ -78,10 +81,34 @@ def _stop(proc: subprocess.Popen | None, timeout: float = 10.0) -> None:
     proc.wait(5)
 
 
-def _recording() -> EventArray:
-    from runtime.synthetic import slip_recording
+#: The simulated trial: ``lift-slip`` shortened to a 0.25 s sampling stage and 0.5 s in all
+#: (the scenario's own ``sampling_s`` / ``duration_s`` parameters; the physics is untouched).
+#: Seed 3 starts the lift 126 ms after sampling, so the box slips from ~0.40 s: a quiet
+#: sampling stage, a grasp and ~100 ms of slip, simulated in ~1.5 s (warm numba cache).
+SCENARIO = {"name": "lift-slip", "seed": 3, "sampling_s": 0.25, "duration_s": 0.5}
+#: The detector needs edges *and* corners (the paper's approach): in this trial the first
+#: corners come ~20 ms after the marker starts to move, so that is the slack allowed after
+#: the ground-truth onset.
+ONSET_SLACK_US = 30_000
 
-    return slip_recording(seed=5, duration_us=600_000, slip_start_us=400_000, slip_us=30_000)
+
+@pytest.fixture(scope="module")
+def simulated():
+    """``(events as an EventArray, the simulator's ground truth, the scenario)``."""
+    reason = _ros_missing()
+    if reason:
+        pytest.skip(reason)
+    pytest.importorskip("mujoco", reason="the simulator needs the [sim] extra (mujoco)")
+    from evslip.sim.scenarios import make_scenario
+    from evslip.sim.simulation import Simulation
+
+    params = dict(SCENARIO)
+    scenario = make_scenario(params.pop("name"), **params)
+    # as `evslip simulate` does: open loop, the DAVIS 240C noise preset
+    result = Simulation(scenario, seed=scenario.seed).run_open_loop()
+    ea = EventArray(result.events, result.geometry,
+                    {"format": "simulated", "scenario": scenario.name, "seed": scenario.seed})
+    return ea, result.truth, scenario
 
 
 def _outputs(folder: Path) -> str:
@@ -93,10 +120,13 @@ def _outputs(folder: Path) -> str:
     return "\n".join(text)
 
 
-#: Every stage waits for the node's services (the node runs with ``_task:=external``).
-TASK = TaskScript(name="external", sampling_us=None, grasp_us=None, min_force_pct=5.0,
+#: Every stage waits for the node's services (the node runs with ``_task:=external``); the
+#: grasp force is the trial's 3 % grip.
+TASK = TaskScript(name="external", sampling_us=None, grasp_us=None, min_force_pct=3.0,
                   max_force_pct=90.0)
-GRASP_AFTER_US, MONITOR_AFTER_US = 300_000, 330_000  # event time after the first event
+#: The player calls ``~grasp`` when the trial's sampling stage ends, ``~start_monitoring``
+#: this much later (event time), well before the lift.
+MONITOR_AFTER_GRASP_US = 30_000
 _EFFECTIVE = re.compile(r"^(\w+) from t = (\d+) us$")
 
 
@@ -108,7 +138,7 @@ def _expected(ea: EventArray, calls: list, log_path: Path) -> Pipeline:
         m = _EFFECTIVE.match(message) if ok else None
         if m and name != "stop":
             triggers.append((m.group(1), int(m.group(2))))
-    pipe = Pipeline(TASK, geometry=DAVIS240C, log=RunLogWriter(log_path, window_us=500))
+    pipe = Pipeline(TASK, geometry=ea.geometry, log=RunLogWriter(log_path, window_us=500))
     assert pipe.trigger("SAMPLING") is None  # the node answered "from the first window"
     ev = ea.events
     done = 0
@@ -123,12 +153,16 @@ def _expected(ea: EventArray, calls: list, log_path: Path) -> Pipeline:
     return pipe
 
 
-def test_node_reports_slip_and_commands_the_grip(tmp_path):
-    reason = _ros_missing()
-    if reason:
-        pytest.skip(reason)
-    ea = _recording()
+def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
+    ea, truth, scenario = simulated
     ev = ea.events
+    sampling_end_us = truth["sampling_us"][1]
+    lift_us = round(scenario.moves[0].start_s * 1e6)
+    # the trial itself: nothing moves while sampling, the box slips once the lift starts
+    assert truth["slip_onsets_us"], truth["slip_episodes"]
+    truth_onset = truth["slip_onsets_us"][0]
+    assert sampling_end_us < lift_us <= truth_onset
+    assert int(np.count_nonzero(ev["t"] < sampling_end_us)) < 1000  # sensor noise only
     t0, t_end = int(ev["t"][0]), int(ev["t"][-1])
     # the last window the in-process pipeline closes (the one before the last event's; checked)
     last_window = t0 + (t_end - t0) // 500 * 500 - 500
@@ -139,7 +173,7 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path):
         idx = np.searchsorted(ev["t"], edges)
         for seq, (a, b) in enumerate(zip(idx[:-1], idx[1:], strict=True)):
             if b > a:
-                buff, _ = serialize_event_array(ev[a:b], DAVIS240C, ros_version=1, seq=seq)
+                buff, _ = serialize_event_array(ev[a:b], ea.geometry, ros_version=1, seq=seq)
                 fh.write(struct.pack("<IQ", len(buff), int(ev["t"][b - 1])) + buff)
 
     port = _free_port()
@@ -168,15 +202,17 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path):
                 time.sleep(0.2)
         node = subprocess.Popen(
             [sys.executable, "-m", "evslip.ros.node", "__name:=evslip", "_task:=external",
-             "_min_force_pct:=5.0",
-             "_max_force_pct:=90.0", "_width:=240", "_height:=180", f"_log:={log_path}"],
+             f"_min_force_pct:={TASK.min_force_pct}", f"_max_force_pct:={TASK.max_force_pct}",
+             f"_width:={ea.geometry.width}", f"_height:={ea.geometry.height}",
+             f"_log:={log_path}"],
             env=env, cwd=REPO, stdout=node_out, stderr=subprocess.STDOUT,
             start_new_session=True)
         player = subprocess.Popen(
             [SYSTEM_PYTHON, str(HERE / "ros_player.py"), str(frames), str(out_path),
              "--msgdefs", str(MSGDEFS), "--last-window-us", str(last_window),
-             "--grasp-at-us", str(t0 + GRASP_AFTER_US),
-             "--monitor-at-us", str(t0 + MONITOR_AFTER_US), "--timeout", "40"],
+             "--grasp-at-us", str(sampling_end_us),
+             "--monitor-at-us", str(sampling_end_us + MONITOR_AFTER_GRASP_US),
+             "--timeout", "40"],
             env=env, cwd=tmp_path, stdout=player_out, stderr=subprocess.STDOUT,
             start_new_session=True)
         try:
@@ -205,7 +241,7 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path):
     assert all(c[1] for c in calls[2:4]) and all(effective), calls
     t_grasp, t_monitor = (int(m.group(2)) for m in effective)
     # each takes effect at the next window boundary after what the node had seen when called
-    assert t0 + GRASP_AFTER_US <= t_grasp < t_monitor < t0 + 390_000, calls
+    assert sampling_end_us <= t_grasp < t_monitor < lift_us, calls
     assert (t_grasp - t0) % 500 == 0 and (t_monitor - t0) % 500 == 0
 
     expected = _expected(ea, calls, tmp_path / "expected.h5")
@@ -218,6 +254,11 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path):
     windows = {w[0]: w for w in got["windows"]}
     first_slip = min(w[0] for w in got["windows"] if w[1])
     assert first_slip == onset, "slip must be reported in the window it starts in"
+    # ... and that is the simulated slip: the window holding the ground-truth onset or one at
+    # most ONSET_SLACK_US later; nothing is reported while sampling, grasping or before it
+    assert truth_onset < onset + 500 <= truth_onset + ONSET_SLACK_US, (onset, truth_onset)
+    assert expected_forces[0] == pytest.approx(scenario.grip_percent)
+    assert expected_forces[1] > expected_forces[0]
     assert windows[onset][2] == 3  # MONITORING
     assert got["slips"][:2] == [False, True]
     assert got["forces"][:2] == pytest.approx(expected_forces)
