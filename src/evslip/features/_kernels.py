@@ -15,26 +15,39 @@ import numpy as np
 from numba import njit
 
 from evslip.features.circles import NEVER  # noqa: F401  (re-exported for the tests)
-from evslip.features.harris import FIELD_BIAS
+from evslip.features.harris import FIELD_BIAS, GUESS_CELL_SHIFT
 
 
 # --------------------------------------------------------------------------------------------
 # input checking (cheap enough to run on every chunk)
 # --------------------------------------------------------------------------------------------
 @njit(cache=True)
-def first_invalid_event(t, x, y, p, width, height, t_prev):
-    """Index of the first event out of the sensor, with a bad polarity, or older than its
-    predecessor (``t_prev`` is the last timestamp of the previous chunk); -1 if all are valid.
-    Returns ``(index, reason)`` with reason 1 = coordinates, 2 = polarity, 3 = time order."""
+def split_checked(events, width, height, t_prev, t, x, y, p):
+    """Copy the fields of the structured ``events`` into the contiguous ``t, x, y, p`` (one pass
+    instead of four strided copies) and check them on the way.
+
+    Returns ``(index, reason)`` of the first event out of the sensor (reason 1), with a bad
+    polarity (2) or older than its predecessor (3; ``t_prev`` is the last timestamp of the
+    previous chunk), ``(-1, 0)`` if all are valid. On an invalid event the copy stops there and
+    no state has been touched."""
     last = t_prev
-    for i in range(t.shape[0]):
-        if x[i] >= width or y[i] >= height:
+    for i in range(events.shape[0]):
+        e = events[i]
+        ti = e.t
+        xi = e.x
+        yi = e.y
+        pi = e.p
+        if xi >= width or yi >= height:
             return i, 1
-        if p[i] != 0 and p[i] != 1:
+        if pi != 0 and pi != 1:
             return i, 2
-        if t[i] < last:
+        if ti < last:
             return i, 3
-        last = t[i]
+        last = ti
+        t[i] = ti
+        x[i] = xi
+        y[i] = yi
+        p[i] = pi
     return -1, 0
 
 
@@ -43,6 +56,7 @@ def first_invalid_event(t, x, y, p, width, height, t_prev):
 # --------------------------------------------------------------------------------------------
 #: Age of a pixel that never fired (larger than any real age, small enough not to overflow).
 NEVER_AGE = np.int64(1) << np.int64(62)
+
 
 
 @njit(cache=True)
@@ -58,9 +72,21 @@ def _age_threshold(ages, n, need, fired, guess):
     """An age ``A`` such that exactly ``need`` of ``ages[:n]`` are ``<= A``.
 
     The ages of fired pixels are distinct, so such an ``A`` exists whenever ``need <= fired``
-    (the ages below ``NEVER_AGE``). Search: bracket [lo, hi] with count(<= lo) < need <=
-    count(<= hi), probing alternately by interpolation and by bisection (doubling while there is
-    no upper bound), starting from ``guess`` (the answer of the previous event); stop at the first
+    (the ages below ``NEVER_AGE``). Starts from ``guess`` (a search start only; see
+    :func:`_age_threshold_from`)."""
+    q = guess if guess >= need - 1 else np.int64(need - 1)
+    if q >= NEVER_AGE:
+        q = NEVER_AGE - 1
+    return _age_threshold_from(ages, n, need, fired, q, _count_le(ages, n, q))
+
+
+@njit(cache=True)
+def _age_threshold_from(ages, n, need, fired, q, cq):
+    """:func:`_age_threshold` given a first probe: ``cq`` ages of ``ages[:n]`` are ``<= q``
+    (the kernel counts them while it computes the ages, saving one pass).
+
+    Search: bracket [lo, hi] with count(<= lo) < need <= count(<= hi), probing alternately by
+    interpolation and by bisection (doubling while there is no upper bound); stop at the first
     probe counting exactly ``need``. Each probe is one branch-free pass over the window.
     """
     if fired == need:
@@ -69,14 +95,8 @@ def _age_threshold(ages, n, need, fired, guess):
     cl = 0
     hi = NEVER_AGE
     ch = fired
-    q = guess if guess >= need - 1 else np.int64(need - 1)
-    if q >= NEVER_AGE:
-        q = NEVER_AGE - 1
     step = 0
-    while True:
-        cq = _count_le(ages, n, q)
-        if cq == need:
-            return q
+    while cq != need:
         if cq < need:
             lo = q
             cl = cq
@@ -94,6 +114,8 @@ def _age_threshold(ages, n, need, fired, guess):
             if q >= hi:
                 q = hi - 1
         step += 1
+        cq = _count_le(ages, n, q)
+    return q
 
 
 @njit(cache=True)
@@ -103,10 +125,11 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
     """e-Harris on one chunk.
 
     ``arrival[p]`` is the polarity's SAE of arrival counters (``counter[p]`` is the next one),
-    padded by ``radius`` on every side (the padding never fires); ``guess[p]`` is the last age
-    threshold, a starting point only. The reference's queue (the ``queue_size`` most recent
-    distinct pixels of the window) is the set of the ``queue_size`` smallest ages
-    ``counter - arrival`` of the window, found by :func:`_age_threshold`. The binary patch is
+    padded by ``radius`` on every side (the padding never fires); ``guess[p, cy, cx]`` is the
+    last age threshold found in the event's cell (``GUESS_CELL_SHIFT``), a search start only.
+    The reference's queue (the ``queue_size`` most recent distinct pixels of the window) is the
+    set of the ``queue_size`` smallest ages ``counter - arrival`` of the window, found by
+    :func:`_age_threshold_from`. The binary patch is
     differentiated through row tables: ``packed_smooth[mask]`` / ``packed_deriv[mask]`` hold, in
     8-bit fields, the 5-tap [1,4,6,4,1] / [1,2,0,-2,-1] correlations of a row whose set pixels
     are the bits of ``mask`` (the derivative biased by +8), so the vertical 5-tap pass works on
@@ -137,18 +160,28 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
         # reference border: x < r or x > W - r (and the same in y) has no score
         if ex < radius or ex > width - radius or ey < radius or ey > height - radius:
             continue
+        # the search starts from the last threshold found in this 8 x 8 cell, and its first
+        # probe is counted while the ages are computed
+        cell_y = ey >> GUESS_CELL_SHIFT
+        cell_x = ex >> GUESS_CELL_SHIFT
+        q0 = guess[pol, cell_y, cell_x]
+        if q0 < queue_size - 1:
+            q0 = np.int64(queue_size - 1)
         fired = 0
+        c0 = 0
         for r in range(side):
             row = sae[ey + r]
             for q in range(side):
                 v = row[ex + q]
                 f = v >= 0
                 fired += f
-                ages[r * side + q] = c - v if f else NEVER_AGE
+                age = c - v if f else NEVER_AGE
+                c0 += age <= q0
+                ages[r * side + q] = age
         if fired < queue_size:
             continue  # the queue is not full yet: no score
-        age_max = _age_threshold(ages, n, queue_size, fired, guess[pol])
-        guess[pol] = age_max
+        age_max = _age_threshold_from(ages, n, queue_size, fired, q0, c0)
+        guess[pol, cell_y, cell_x] = age_max
         for r in range(side):
             bits = 0
             for q in range(side):
@@ -280,24 +313,60 @@ def fast_kernel(t, x, y, p, sae, width, height, border, off_small, off_large, sm
 # --------------------------------------------------------------------------------------------
 # ARC*
 # --------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
-def _arc_valid(buf, newest, n, min_thr, max_thr):
-    """ARC*'s test on one circle (values in ``buf``, doubled; ``newest`` its first maximum):
-    grow the arc of newest elements from the newest pixel, one side at a time (the side whose
-    next pixel is newer; the left one on ties), and accept if its final length is a minority
-    (``<= max_thr``) or a majority (``n - max_thr .. n - min_thr``) of the circle.
+# Indices are unsigned here: numba adds a negative-index fix-up (sign test and add) to every
+# access through a signed index, which was a fifth of ARC*'s time. The circle offsets, viewed
+# as uint64, wrap modulo 2**64, so ``k + off[j]`` is still the right (non-negative) index.
+_U1 = np.uint64(1)
+#: Sizes of the two circles, as constants: LLVM then knows every loop's trip count (-5 %).
+_N_SMALL = 16
+_N_LARGE = 20
 
-    Same steps and comparisons as the reference, with three shortcuts that change no result
+
+@njit(cache=True, inline="always")
+def _load_arc_circle(sae, k, off, n, buf):
+    """Copy the circle into ``buf[:n]`` and ``buf[n:2n]`` (``off`` uint64, ``n`` uint64);
+    return ``(newest, low)``: the index of its first maximum (uint64) and its minimum value."""
+    best = sae[k + off[0]]
+    low = best
+    newest = np.uint64(0)
+    buf[0] = best
+    buf[n] = best
+    for jj in range(1, n):
+        j = np.uint64(jj)
+        v = sae[k + off[j]]
+        buf[j] = v
+        buf[j + n] = v
+        newer = v > best
+        newest = j if newer else newest
+        best = v if newer else best
+        low = min(low, v)
+    return newest, low
+
+
+@njit(cache=True, inline="always")
+def _arc_valid(buf, newest, low, n, min_thr, max_thr):
+    """ARC*'s test on one circle (values in ``buf``, doubled; ``newest`` its first maximum as
+    uint64, ``low`` its minimum): grow the arc of newest elements from the newest pixel, one
+    side at a time (the side whose next pixel is newer; the left one on ties), and accept if its
+    final length is a minority (``<= max_thr``) or a majority (``n - max_thr .. n - min_thr``)
+    of the circle.
+
+    Same steps and comparisons as the reference, with four shortcuts that change no result
     (``docs/features.md``): the doubled buffer replaces its modulo; the reference's
     ``if side_min < seg_min: seg_min = side_min`` is a plain assignment, because the running
     minimum of the side being extended never exceeds the arc's minimum (the running minima of
-    the extensions never increase); and the loop stops as soon as the length exceeds
-    ``n - min_thr`` (it never shrinks, and such a length is rejected). (Branch-free selects,
-    with or without look-ahead loads, measured 1.2-1.5x slower: the serial select/load chain
-    costs more than the branch mispredictions.)"""
+    the extensions never increase); the loop stops as soon as the length exceeds
+    ``n - min_thr`` (it never shrinks, and such a length is rejected); and it stops, rejecting,
+    as soon as the arc's minimum is the circle's minimum ``low``: from then on every extension
+    is ``>= seg_min`` (and ``seg_min`` stays ``low``), so the arc grows to all ``n > n - min_thr``
+    pixels (``1 <= min_thr < n``). That last one ends ~80 % of the small-circle tests on the
+    first 30k events of poster_translation / boxes_rotation (60-70 % right after the
+    unconditional extensions), but only 4 % on the 3 M-event synthetic stream. (Branch-free
+    selects, with or without look-ahead loads, measured 1.2-1.5x slower: the serial
+    select/load chain costs more than the branch mispredictions.)"""
     seg_min = buf[newest]
-    right = newest + 1
-    left = newest + n - 1
+    right = newest + _U1
+    left = newest + np.uint64(n) - _U1
     lv = buf[left]
     rv = buf[right]
     lmin = lv
@@ -307,15 +376,17 @@ def _arc_valid(buf, newest, n, min_thr, max_thr):
     while it < min_thr:
         if rv > lv:
             seg_min = rmin
-            right += 1
+            right += _U1
             rv = buf[right]
             rmin = min(rmin, rv)
         else:
             seg_min = lmin
-            left -= 1
+            left -= _U1
             lv = buf[left]
             lmin = min(lmin, lv)
         it += 1
+    if seg_min == low:
+        return False
     size = min_thr
     too_long = n - min_thr
     while it < n:
@@ -325,7 +396,9 @@ def _arc_valid(buf, newest, n, min_thr, max_thr):
                 if size > too_long:
                     return False
                 seg_min = rmin
-            right += 1
+                if seg_min == low:
+                    return False
+            right += _U1
             rv = buf[right]
             rmin = min(rmin, rv)
         else:
@@ -334,7 +407,9 @@ def _arc_valid(buf, newest, n, min_thr, max_thr):
                 if size > too_long:
                     return False
                 seg_min = lmin
-            left -= 1
+                if seg_min == low:
+                    return False
+            left -= _U1
             lv = buf[left]
             lmin = min(lmin, lv)
         it += 1
@@ -346,8 +421,9 @@ def circle_arc_valid(vals, min_thr, max_thr):
     """:func:`_arc_valid` on a plain array of circle values (for the tests)."""
     n = vals.shape[0]
     buf = np.empty(2 * n, dtype=np.int64)
-    newest = _load_circle(vals, 0, np.arange(n), n, buf)
-    return _arc_valid(buf, newest, n, min_thr, max_thr)
+    newest, low = _load_arc_circle(vals, np.uint64(0), np.arange(n).astype(np.uint64),
+                                   np.uint64(n), buf)
+    return _arc_valid(buf, newest, low, n, min_thr, max_thr)
 
 
 @njit(cache=True)
@@ -355,20 +431,24 @@ def arcstar_kernel(t, x, y, p, sae, sae_latest, width, height, filter_us, border
                    off_large, small_min, small_max, large_min, large_max, labels):
     """ARC* on one chunk. ``sae_latest`` (flat (2, height, width)) is the newest timestamp of
     every event, filtered or not, ``sae`` the newest of the events that passed the filter.
-    ``labels`` must be zero on entry (only corners are written)."""
-    plane = width * height
-    n_small = off_small.shape[0]
-    n_large = off_large.shape[0]
-    buf = np.empty(2 * max(n_small, n_large), dtype=np.int64)
+    ``off_small`` / ``off_large`` must be the offsets of ``CIRCLE3`` / ``CIRCLE4`` (their sizes
+    are compiled in). ``labels`` must be zero on entry (only corners are written)."""
+    plane = np.uint64(width * height)
+    uw = np.uint64(width)
+    n_small = np.uint64(_N_SMALL)
+    n_large = np.uint64(_N_LARGE)
+    us_off = off_small.view(np.uint64)
+    ul_off = off_large.view(np.uint64)
+    buf = np.empty(2 * max(_N_SMALL, _N_LARGE), dtype=np.int64)
     for i in range(t.shape[0]):
         ex = np.int64(x[i])
         ey = np.int64(y[i])
-        pol = np.int64(p[i])
+        pol = np.uint64(p[i])
         et = t[i]
-        pixel = ey * width + ex
+        pixel = np.uint64(y[i]) * uw + np.uint64(x[i])
         k = pol * plane + pixel
         t_last = sae_latest[k]
-        t_last_inv = sae_latest[(1 - pol) * plane + pixel]
+        t_last_inv = sae_latest[(_U1 - pol) * plane + pixel]
         sae_latest[k] = et
         # same-polarity refractory filter; an opposite-polarity event in between lifts it
         # (NEVER + filter_us cannot overflow and is older than any timestamp)
@@ -377,9 +457,9 @@ def arcstar_kernel(t, x, y, p, sae, sae_latest, width, height, filter_us, border
         sae[k] = et
         if ex < border or ex >= width - border or ey < border or ey >= height - border:
             continue
-        newest = _load_circle(sae, k, off_small, n_small, buf)
-        if not _arc_valid(buf, newest, n_small, small_min, small_max):
+        newest, low = _load_arc_circle(sae, k, us_off, n_small, buf)
+        if not _arc_valid(buf, newest, low, _N_SMALL, small_min, small_max):
             continue
-        newest = _load_circle(sae, k, off_large, n_large, buf)
-        if _arc_valid(buf, newest, n_large, large_min, large_max):
+        newest, low = _load_arc_circle(sae, k, ul_off, n_large, buf)
+        if _arc_valid(buf, newest, low, _N_LARGE, large_min, large_max):
             labels[i] = 2

@@ -3,12 +3,31 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
+
+#: Largest chunk whose field copies are kept for the next call (1 MiB of buffers).
+_KEEP_EVENTS = 1 << 16
+
+
+def _split_checked(*args):
+    # numba is imported with the first chunk, not with the package (cold start)
+    global _split_checked
+    from evslip.features._kernels import split_checked
+
+    _split_checked = split_checked
+    return split_checked(*args)
+
+
+def _new_fields(n: int) -> tuple[np.ndarray, ...]:
+    return (np.empty(n, np.int64), np.empty(n, np.uint16), np.empty(n, np.uint16),
+            np.empty(n, np.int8))
+
 
 _REASONS = {1: "is outside the {geometry} sensor", 2: "has a polarity other than 0/1",
             3: "is older than the event before it (events must be sorted by t)"}
@@ -17,7 +36,8 @@ _REASONS = {1: "is outside the {geometry} sensor", 2: "has a polarity other than
 class FeatureDetector(ABC):
     """An event-by-event feature detector holding its state (SAEs, counters) across calls.
 
-    Subclasses set :attr:`name` and implement :meth:`_new_state` and :meth:`_run`.
+    Subclasses set :attr:`name` and implement :meth:`_new_state` and :meth:`_bind` (or
+    :meth:`_run`).
     ``process`` labels every event of a chunk in order; results never depend on how the
     stream is split into chunks, because all the state lives in :attr:`state`.
     """
@@ -34,6 +54,7 @@ class FeatureDetector(ABC):
             raise ConfigError(f"geometry must be a SensorGeometry, got {type(geometry).__name__}")
         self._config = config
         self._geometry = geometry
+        self._buffers: tuple[np.ndarray, ...] | None = None
         self.reset()
 
     @property
@@ -49,6 +70,7 @@ class FeatureDetector(ABC):
     def reset(self) -> None:
         """Forget every event seen: a fresh state, as after construction."""
         self.state: dict[str, np.ndarray] = self._new_state()
+        self._bound: Callable[..., None] | None = None  # _bind() on the first chunk
         self._t_last = np.iinfo(np.int64).min
         self.events_seen = 0
 
@@ -75,8 +97,9 @@ class FeatureDetector(ABC):
             time; the detector state is left as it was before the call.
         """
         if isinstance(events, EventArray):
-            if events.geometry != self._geometry:
-                raise EventFormatError(f"events of a {events.geometry} sensor given to a "
+            geometry = events.geometry
+            if geometry is not self._geometry and geometry != self._geometry:
+                raise EventFormatError(f"events of a {geometry} sensor given to a "
                                        f"detector built for {self._geometry}")
             events = events.events
         if not isinstance(events, np.ndarray) or events.dtype != EVENT_DTYPE or events.ndim != 1:
@@ -84,35 +107,58 @@ class FeatureDetector(ABC):
             raise EventFormatError(f"events must be a 1-D array of dtype {EVENT_DTYPE}, got {got}")
         n = events.shape[0]
         labels = np.zeros(n, dtype=np.int8)
-        scores = np.full(n, np.nan)
+        scores = np.empty(n)
+        if not self.has_score:
+            scores.fill(np.nan)
         if n == 0:
             return labels, scores
-        t = np.ascontiguousarray(events["t"])
-        x = np.ascontiguousarray(events["x"])
-        y = np.ascontiguousarray(events["y"])
-        p = np.ascontiguousarray(events["p"])
-        # numba is imported with the first chunk, not with the package (cold start)
-        from evslip.features._kernels import first_invalid_event
-
-        bad, reason = first_invalid_event(t, x, y, p, self._geometry.width,
-                                          self._geometry.height, self._t_last)
+        if not events.flags.c_contiguous:
+            events = np.ascontiguousarray(events)
+        t, x, y, p = self._field_buffers(n)
+        if self._bound is None:
+            self._bound = self._bind()
+        bad, reason = _split_checked(events, self._geometry.width, self._geometry.height,
+                                    self._t_last, t, x, y, p)
         if bad >= 0:
+            e = events[bad]
             what = _REASONS[reason].format(geometry=self._geometry)
             raise EventFormatError(
-                f"event {bad} of the chunk (t={int(t[bad])} us, x={int(x[bad])}, y={int(y[bad])}, "
-                f"p={int(p[bad])}) {what}")
-        self._run(t, x, y, p, labels, scores)
-        self._t_last = int(t[-1])
+                f"event {bad} of the chunk (t={int(e['t'])} us, x={int(e['x'])}, y={int(e['y'])}, "
+                f"p={int(e['p'])}) {what}")
+        self._bound(t, x, y, p, labels, scores)
+        self._t_last = int(t[n - 1])
         self.events_seen += n
         return labels, scores
+
+    def _field_buffers(self, n: int) -> tuple[np.ndarray, ...]:
+        """Contiguous ``t, x, y, p`` arrays of length ``n`` for the kernels. Kept between calls
+        up to ``_KEEP_EVENTS`` (a live camera's small chunks then allocate nothing); larger
+        chunks get fresh arrays, so a detector never holds on to a whole file's worth."""
+        if n > _KEEP_EVENTS:
+            return _new_fields(n)
+        b = self._buffers
+        if b is None or b[0].shape[0] < n:
+            b = self._buffers = _new_fields(max(n, 4096))
+        return b[0][:n], b[1][:n], b[2][:n], b[3][:n]
 
     @abstractmethod
     def _new_state(self) -> dict[str, np.ndarray]:
         """Arrays of a detector that has seen no event."""
 
-    @abstractmethod
+    def _bind(self) -> Callable[..., None]:
+        """The kernel call of this state: a callable ``run(t, x, y, p, labels, scores)``.
+
+        Built on the first chunk after each reset (numba is imported then, not with the
+        package: cold start), with the state arrays and parameters bound, so that a small
+        chunk costs one kernel dispatch and no attribute look-ups. The default calls
+        :meth:`_run`."""
+        return self._run
+
     def _run(self, t, x, y, p, labels, scores) -> None:
-        """Run the kernel on validated, contiguous field arrays; fill labels/scores."""
+        """Run the kernel on validated, contiguous field arrays; fill labels (zero on entry)
+        and, if :attr:`has_score`, every score (``scores`` is uninitialised then; NaN
+        otherwise). Subclasses implement this or :meth:`_bind`."""
+        raise NotImplementedError
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self._config!r}, geometry={self._geometry})"

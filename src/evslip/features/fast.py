@@ -92,11 +92,15 @@ class FastDetector(FeatureDetector):
     def _new_state(self) -> dict[str, np.ndarray]:
         return {"sae": np.full((2, *self._geometry.shape), NEVER, dtype=np.int64)}
 
-    def _run(self, t, x, y, p, labels, scores) -> None:
+    def _bind(self):
         from evslip.features._kernels import fast_kernel
 
         c = self._config
         g = self._geometry
-        fast_kernel(t, x, y, p, self.state["sae"].reshape(-1), g.width, g.height, c.border_px,
-                    *self._offsets, c.small_arc_min, c.small_arc_max, c.large_arc_min,
-                    c.large_arc_max, labels)
+        args = (self.state["sae"].reshape(-1), g.width, g.height, c.border_px, *self._offsets,
+                c.small_arc_min, c.small_arc_max, c.large_arc_min, c.large_arc_max)
+
+        def run(t, x, y, p, labels, scores):
+            fast_kernel(t, x, y, p, *args, labels)
+
+        return run

@@ -20,6 +20,9 @@ from evslip.errors import ConfigError
 from evslip.features.base import FeatureDetector
 from evslip.features.circles import NEVER
 
+#: Cells of the search-start memory of ``harris_kernel``: 2**3 = 8 pixels square.
+GUESS_CELL_SHIFT = 3
+
 #: Bias of one 8-bit field of the packed gradient rows (|gradient| <= 16 * 6 = 96 < 128),
 #: shared with ``harris_kernel``.
 FIELD_BIAS = 128
@@ -165,17 +168,23 @@ class HarrisDetector(FeatureDetector):
             # arrival order of the newest event per pixel and polarity, padded by r
             "arrival": np.full((2, h + 2 * r, w + 2 * r), NEVER, dtype=np.int64),
             "counter": np.zeros(2, dtype=np.int64),  # next arrival number per polarity
-            "guess": np.zeros(2, dtype=np.int64),  # last age threshold: a search start only
+            # last age threshold per polarity and 8 x 8 cell: a search start only
+            "guess": np.zeros((2, (h >> GUESS_CELL_SHIFT) + 1, (w >> GUESS_CELL_SHIFT) + 1),
+                              dtype=np.int64),
         }
 
-    def _run(self, t, x, y, p, labels, scores) -> None:
+    def _bind(self):
         from evslip.features._kernels import harris_kernel
 
         cfg = self._config
         has_edge = cfg.edge_threshold is not None
-        harris_kernel(x, y, p, self.state["arrival"], self.state["counter"], self.state["guess"],
-                      cfg.queue_size,
-                      cfg.radius, self._geometry.width, self._geometry.height,
-                      self._smooth, self._deriv, self._gauss, float(cfg.harris_k),
-                      float(cfg.corner_threshold),
-                      float(cfg.edge_threshold) if has_edge else 0.0, has_edge, labels, scores)
+        st = self.state
+        args = (st["arrival"], st["counter"], st["guess"], cfg.queue_size, cfg.radius,
+                self._geometry.width, self._geometry.height, self._smooth, self._deriv,
+                self._gauss, float(cfg.harris_k), float(cfg.corner_threshold),
+                float(cfg.edge_threshold) if has_edge else 0.0, has_edge)
+
+        def run(t, x, y, p, labels, scores):
+            harris_kernel(x, y, p, *args, labels, scores)
+
+        return run
