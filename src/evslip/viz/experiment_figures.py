@@ -65,6 +65,11 @@ def task_figure(series: Mapping, path: str | os.PathLike, *, title: str = "") ->
     ax.plot(ft["t_s"], ft["fn_n"], color=_C["actual"], lw=0.8, label="F/T normal (grip) N")
     ax.plot(ft["t_s"], ft["ft_n"], color=_C["ft"], lw=0.8, label="F/T tangential N")
     ax.set_ylabel("F/T (N)")
+    # headroom above the traces (a saturated sensor sits flat at its range: keep it visible)
+    values = np.concatenate([np.asarray(ft["fn_n"], float), np.asarray(ft["ft_n"], float)])
+    values = values[np.isfinite(values)]
+    if values.size:
+        ax.set_ylim(min(0.0, float(values.min())) - 0.5, 1.25 * max(0.0, float(values.max())) + 0.5)
     ax.legend(loc="upper left", fontsize=7, ncol=2)
     ax = axes[1]
     ax.plot(t, w["raw"], color=_C["raw"], lw=0.6, drawstyle="steps-post")
@@ -104,7 +109,7 @@ def task_figure(series: Mapping, path: str | os.PathLike, *, title: str = "") ->
     for ax in axes[1:4]:
         _episodes(ax, t, w["slip"])
     if title:
-        fig.suptitle(title, y=1.0, fontsize=10)
+        fig.suptitle(title, y=0.94, fontsize=10)
     fig.align_ylabels(axes)
     return _save(fig, path)
 
@@ -146,7 +151,7 @@ def trial_figure(series: Mapping, path: str | os.PathLike, *, variants: Sequence
         _phases(axes, phases, axes[0])
     axes[-1].set_xlabel("time (s); dashed: true slip onset (simulator)")
     if title:
-        fig.suptitle(title, y=1.0, fontsize=10)
+        fig.suptitle(title, y=0.94, fontsize=10)
     fig.align_ylabels(axes)
     return _save(fig, path)
 
