@@ -17,7 +17,7 @@ import numpy as np
 from evslip.core import DAVIS240C, SensorGeometry
 from evslip.errors import ConfigError
 from evslip.features.base import FeatureDetector
-from evslip.features.circles import CIRCLE3, CIRCLE4, NEVER, circle_offsets
+from evslip.features.circles import NEVER, both_circle_offsets
 from evslip.features.fast import _check_arcs
 
 
@@ -80,20 +80,23 @@ class ArcStarDetector(FeatureDetector):
         if not isinstance(config, ArcStarConfig):
             raise ConfigError(f"config must be an ArcStarConfig, got {type(config).__name__}")
         super().__init__(config, geometry)
-        self._offsets = (circle_offsets(CIRCLE3, geometry.width),
-                         circle_offsets(CIRCLE4, geometry.width))
+        self._offsets = both_circle_offsets(geometry.width)
 
     def _new_state(self) -> dict[str, np.ndarray]:
         shape = (2, *self._geometry.shape)
         return {"sae": np.full(shape, NEVER, dtype=np.int64),
                 "sae_latest": np.full(shape, NEVER, dtype=np.int64)}
 
-    def _run(self, t, x, y, p, labels, scores) -> None:
+    def _bind(self):
         from evslip.features._kernels import arcstar_kernel
 
         c = self._config
         g = self._geometry
-        arcstar_kernel(t, x, y, p, self.state["sae"].reshape(-1),
-                       self.state["sae_latest"].reshape(-1), g.width, g.height,
-                       np.int64(c.filter_us), c.border_px, *self._offsets, c.small_arc_min,
-                       c.small_arc_max, c.large_arc_min, c.large_arc_max, labels)
+        args = (self.state["sae"].reshape(-1), self.state["sae_latest"].reshape(-1), g.width,
+                g.height, np.int64(c.filter_us), c.border_px, *self._offsets, c.small_arc_min,
+                c.small_arc_max, c.large_arc_min, c.large_arc_max)
+
+        def run(t, x, y, p, labels, scores):
+            arcstar_kernel(t, x, y, p, *args, labels)
+
+        return run

@@ -36,8 +36,8 @@ _REASONS = {1: "is outside the {geometry} sensor", 2: "has a polarity other than
 class FeatureDetector(ABC):
     """An event-by-event feature detector holding its state (SAEs, counters) across calls.
 
-    Subclasses set :attr:`name` and implement :meth:`_new_state` and :meth:`_bind` (or
-    :meth:`_run`).
+    Subclasses set :attr:`name` and implement :meth:`_new_state` and :meth:`_bind` (or the
+    plainer :meth:`_run`).
     ``process`` labels every event of a chunk in order; results never depend on how the
     stream is split into chunks, because all the state lives in :attr:`state`.
     """

@@ -30,3 +30,8 @@ def circle_offsets(circle: np.ndarray, width: int) -> np.ndarray:
     [720, 721, 482]
     """
     return np.ascontiguousarray(circle[:, 1] * width + circle[:, 0], dtype=np.int64)
+
+
+def both_circle_offsets(width: int) -> tuple[np.ndarray, np.ndarray]:
+    """The offsets of the radius-3 and radius-4 circles, the pair e-FAST and ARC* test."""
+    return circle_offsets(CIRCLE3, width), circle_offsets(CIRCLE4, width)

@@ -16,7 +16,7 @@ import numpy as np
 from evslip.core import DAVIS240C, SensorGeometry
 from evslip.errors import ConfigError
 from evslip.features.base import FeatureDetector
-from evslip.features.circles import CIRCLE3, CIRCLE4, NEVER, circle_offsets
+from evslip.features.circles import NEVER, both_circle_offsets
 
 
 def _check_arcs(cfg, n_small: int = 16, n_large: int = 20) -> None:
@@ -86,8 +86,7 @@ class FastDetector(FeatureDetector):
         if not isinstance(config, FastConfig):
             raise ConfigError(f"config must be a FastConfig, got {type(config).__name__}")
         super().__init__(config, geometry)
-        self._offsets = (circle_offsets(CIRCLE3, geometry.width),
-                         circle_offsets(CIRCLE4, geometry.width))
+        self._offsets = both_circle_offsets(geometry.width)
 
     def _new_state(self) -> dict[str, np.ndarray]:
         return {"sae": np.full((2, *self._geometry.shape), NEVER, dtype=np.int64)}
