@@ -95,3 +95,14 @@ def test_truncated_npy_and_bad_options(tmp_path):
         read_events(tmp_path / "t.npy")
     with pytest.raises(ConfigError, match="accepts"):
         open_events(tmp_path / "e.npy", topic="/x")
+
+
+@pytest.mark.parametrize("name", ["out.npy", "out.npz"])
+def test_writing_into_a_missing_folder_names_the_target(tmp_path, name):
+    ev = make_events([1, 2], [3, 4], [5, 6], [1, 0])
+    target = tmp_path / "nonexist" / name
+    with pytest.raises(ConfigError) as info:
+        write_events(target, ev, geometry=DAVIS240C)
+    message = str(info.value)
+    assert message == f"cannot create {target}: No such file or directory"
+    assert ".part" not in message and ".evslip-npz" not in message

@@ -220,3 +220,11 @@ def test_fast_kernel_equals_general_kernel(shared_data, tmp_path, sequence):
     b_reader._force_general = True
     np.testing.assert_array_equal(a, b_reader.read_all().events)
     np.testing.assert_array_equal(a, naive_parse("\n".join(lines)))
+
+
+def test_writing_into_a_missing_folder_names_the_target(tmp_path):
+    ev = make_events([1, 2], [3, 4], [5, 6], [1, 0])
+    target = tmp_path / "nonexist" / "out.txt"
+    with pytest.raises(ConfigError) as info:
+        write_events(target, ev, geometry=DAVIS240C)
+    assert str(info.value) == f"cannot create {target}: No such file or directory"

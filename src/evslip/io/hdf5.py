@@ -31,11 +31,9 @@ import numpy as np
 
 from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
-from evslip.io.numpy_io import _ALIASES, _UNIT_SCALE, _convert
+from evslip.io.numpy_io import _ALIASES, _convert, _reader_options
 from evslip.io.open import (
     OrderGuard,
-    check_on_unsorted,
-    geometry_from_options,
     scan_geometry,
 )
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
@@ -88,11 +86,8 @@ class Hdf5Reader(EventStream):
                  t_start_us: int | None = None, t_end_us: int | None = None,
                  on_unsorted: str = "error") -> None:
         super().__init__(path, chunk_size=chunk_size)
-        if time_unit is not None and time_unit not in _UNIT_SCALE:
-            raise ConfigError(f"time_unit={time_unit!r} is not one of {', '.join(_UNIT_SCALE)}")
-        self.time_unit = time_unit
-        self.on_unsorted = check_on_unsorted(on_unsorted)
-        self._geometry = geometry_from_options(geometry, width, height)
+        self.time_unit, self.on_unsorted, self._geometry = _reader_options(
+            time_unit, on_unsorted, geometry, width, height)
         self._scanned: SensorGeometry | None = None
         self.dropped = 0
         try:

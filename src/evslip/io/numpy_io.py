@@ -29,8 +29,10 @@ from evslip.core import EVENT_DTYPE, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io.open import (
     OrderGuard,
+    cannot_create,
     check_on_unsorted,
     geometry_from_options,
+    open_part,
     scan_geometry,
 )
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
@@ -137,17 +139,25 @@ def _convert(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, time_un
     return out
 
 
+def _reader_options(time_unit: str | None, on_unsorted: str, geometry: SensorGeometry | None,
+                    width: int | None, height: int | None
+                    ) -> tuple[str | None, str, SensorGeometry | None]:
+    """Check the options the array readers share (``.npy`` / ``.npz`` and HDF5): returns
+    ``(time_unit, on_unsorted, geometry)``, the geometry None when the file must tell it."""
+    if time_unit is not None and time_unit not in _UNIT_SCALE:
+        raise ConfigError(f"time_unit={time_unit!r} is not one of {', '.join(_UNIT_SCALE)}")
+    return time_unit, check_on_unsorted(on_unsorted), geometry_from_options(geometry, width,
+                                                                             height)
+
+
 class _ArrayReader(EventStream):
     """Shared logic: blocks of a (possibly memory-mapped) array -> checked event chunks."""
 
     def __init__(self, path: str | os.PathLike[str], *, chunk_size: int, geometry, width, height,
                  time_unit, on_unsorted) -> None:
         super().__init__(path, chunk_size=chunk_size)
-        if time_unit is not None and time_unit not in _UNIT_SCALE:
-            raise ConfigError(f"time_unit={time_unit!r} is not one of {', '.join(_UNIT_SCALE)}")
-        self.time_unit = time_unit
-        self.on_unsorted = check_on_unsorted(on_unsorted)
-        self._geometry = geometry_from_options(geometry, width, height)
+        self.time_unit, self.on_unsorted, self._geometry = _reader_options(
+            time_unit, on_unsorted, geometry, width, height)
         self._scanned: SensorGeometry | None = None
         self.dropped = 0
 
@@ -409,7 +419,7 @@ def write_npy(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     part = target + ".part"
     try:
         n = 0
-        with open(part, "wb") as f:
+        with open_part(target) as f:
             f.write(_npy_header(EVENT_DTYPE, 0))
             for chunk in chunks:
                 f.write(np.ascontiguousarray(chunk, dtype=EVENT_DTYPE).tobytes())
@@ -430,7 +440,11 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     archive (deflate-compressed unless ``compress=False``).
     """
     target = os.fspath(path)
-    tmpdir = tempfile.mkdtemp(prefix=".evslip-npz-", dir=os.path.dirname(os.path.abspath(target)))
+    try:
+        tmpdir = tempfile.mkdtemp(prefix=".evslip-npz-",
+                                  dir=os.path.dirname(os.path.abspath(target)))
+    except OSError as exc:
+        raise cannot_create(target, exc) from None
     part = target + ".part"
     try:
         files = {r: open(os.path.join(tmpdir, r + ".npy"), "wb") for r in "txyp"}

@@ -16,7 +16,7 @@ import inspect
 import os
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -390,6 +390,21 @@ def checked_chunks(chunks: Iterable[np.ndarray], geometry: SensorGeometry | None
         index += chunk.shape[0]
         last_t = int(chunk["t"][-1])
         yield chunk
+
+
+def cannot_create(target: str, exc: OSError) -> ConfigError:
+    """The error of a writer that cannot create its temporary file next to ``target``: it
+    names ``target``, the path the caller asked for, not the temporary one."""
+    return ConfigError(f"cannot create {target}: {os.strerror(exc.errno) if exc.errno else exc}")
+
+
+def open_part(target: str) -> BinaryIO:
+    """Open ``target + ".part"`` for writing: the file a writer renames to ``target`` once
+    complete, so that a failed write never leaves a truncated ``target``."""
+    try:
+        return open(target + ".part", "wb")
+    except OSError as exc:
+        raise cannot_create(target, exc) from None
 
 
 def write_format(path: str | os.PathLike[str], fmt: str | None) -> str:

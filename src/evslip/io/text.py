@@ -30,6 +30,7 @@ from evslip.io import _kernels as K
 from evslip.io.open import (
     check_on_unsorted,
     geometry_from_options,
+    open_part,
     scan_geometry,
     smallest_standard_sensor,
 )
@@ -410,7 +411,7 @@ def write_text(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     target = os.fspath(path)
     part = target + ".part"
     try:
-        with open(part, "wb") as f:
+        with open_part(target) as f:
             if header:
                 size = "" if geometry is None else f" width={geometry.width} height={geometry.height}"
                 f.write(f"# {_EVSLIP_TAG.decode()} columns=t,x,y,p time_unit={time_unit}"

@@ -66,6 +66,113 @@ def _order(t, last_t, drop):
     return 2
 
 
+@njit(cache=True, inline="always")
+def _emit(t, x, y, p, width, height, drop, out_t, out_x, out_y, out_p, n, last_t, dropped):
+    """Check one event (sensor bounds, then order) and write it at ``n``.
+
+    Returns ``(err, n, last_t, dropped)`` updated; ``err`` is ``ERR_OUTSIDE``,
+    ``ERR_UNSORTED`` or 0 (kept, or dropped and counted).
+    """
+    if x >= width or y >= height:
+        return ERR_OUTSIDE, n, last_t, dropped
+    o = _order(t, last_t, drop)
+    if o == 2:
+        return ERR_UNSORTED, n, last_t, dropped
+    if o == 1:
+        return 0, n, last_t, dropped + 1
+    out_t[n] = t
+    out_x[n] = x
+    out_y[n] = y
+    out_p[n] = p
+    return 0, n + 1, t, dropped
+
+
+# Not inline="always": numba's IR inlining of this helper's loops made evt3_decode 4x slower
+# (numba 0.68); as a plain call LLVM inlines it, and the kernels keep their speed.
+@njit(cache=True)
+def _emit_vector(t, mask, nbits, x0, y0, along_y, p, width, height, drop, out_t, out_x,
+                 out_y, out_p, n, last_t, dropped):
+    """Check and write the events of a vector word: one at ``base + k`` for each set bit
+    ``k < nbits`` of ``mask``, the base being ``y0`` (``along_y``) or ``x0``, at time ``t``.
+
+    The order is checked before the bounds (as for one event, an error writes nothing).
+    Returns ``(err, n, last_t, dropped)`` like :func:`_emit`.
+    """
+    o = _order(t, last_t, drop)
+    if o == 2:
+        return ERR_UNSORTED, n, last_t, dropped
+    if along_y:
+        fixed, base, fixed_lim, base_lim = x0, y0, width, height
+    else:
+        fixed, base, fixed_lim, base_lim = y0, x0, height, width
+    if fixed >= fixed_lim:
+        return ERR_OUTSIDE, n, last_t, dropped
+    if base + nbits > base_lim:  # rare: only then can a set bit be outside
+        bad = False
+        for k in range(nbits):
+            if (mask >> k) & 1 and base + k >= base_lim:
+                bad = True
+        if bad:
+            return ERR_OUTSIDE, n, last_t, dropped
+    for k in range(nbits):
+        if (mask >> k) & 1:
+            if o == 1:
+                dropped += 1
+            else:
+                out_t[n] = t
+                out_x[n] = x0 if along_y else x0 + k
+                out_y[n] = y0 + k if along_y else y0
+                out_p[n] = p
+                n += 1
+    if o == 0:
+        last_t = t
+    return 0, n, last_t, dropped
+
+
+@njit(cache=True, inline="always")
+def _finish(st, i, n, err, last_t, dropped):
+    """Save the order state and build a kernel's ``(next_index, n_out, err, err_index)``."""
+    st[S_LAST_T] = last_t
+    st[S_DROPPED] = dropped
+    return i, n, err, i if err != 0 else -1
+
+
+@njit(cache=True, inline="always")
+def _finish_words(st, i0, i, n, err, last_t, dropped):
+    """:func:`_finish` for the word decoders, which also count the words consumed."""
+    st[S_WORDS] += i - i0
+    return _finish(st, i, n, err, last_t, dropped)
+
+
+@njit(cache=True, inline="always")
+def _load_clock(st):
+    """The wrap-around time-high counter: ``(time_high, high_raw, loops, has_high)``."""
+    return st[S_TIME_HIGH], st[S_HIGH_RAW], st[S_LOOPS], st[S_HAS_HIGH]
+
+
+@njit(cache=True, inline="always")
+def _save_clock(st, th, high_raw, loops, has_high):
+    """Save the wrap-around time-high counter of EVT 3.0 / EVT 2.0."""
+    st[S_TIME_HIGH] = th
+    st[S_HIGH_RAW] = high_raw
+    st[S_LOOPS] = loops
+    st[S_HAS_HIGH] = has_high
+
+
+@njit(cache=True, inline="always")
+def _load_vector(st):
+    """The address state of the vector formats: ``(row, base, pol)``."""
+    return st[S_ROW], st[S_BASE], st[S_POL]
+
+
+@njit(cache=True, inline="always")
+def _save_vector(st, row, base, pol):
+    """Save the address state of the vector formats (EVT 3.0, libcaer_cmp)."""
+    st[S_ROW] = row
+    st[S_BASE] = base
+    st[S_POL] = pol
+
+
 # --------------------------------------------------------------------------- EVT 3.0
 @njit(cache=True)
 def evt3_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, st):
@@ -80,20 +187,13 @@ def evt3_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
     counts as a wrap (a small step back is the sensor's jitter, not a wrap).
     """
     cap = out_t.shape[0]
-    th = st[S_TIME_HIGH]
+    th, high_raw, loops, has_high = _load_clock(st)
     tl = st[S_TIME_LOW]
-    high_raw = st[S_HIGH_RAW]
-    loops = st[S_LOOPS]
-    has_high = st[S_HAS_HIGH]
     valid = st[S_VALID]
-    y = st[S_ROW]
-    bx = st[S_BASE]
-    pol = st[S_POL]
-    last_t = st[S_LAST_T]
-    dropped = st[S_DROPPED]
+    y, bx, pol = _load_vector(st)
+    last_t, dropped = st[S_LAST_T], st[S_DROPPED]
     n = n0
     err = 0
-    err_i = -1
     nw = words.shape[0]
     i = i0
     while i < nw:
@@ -103,24 +203,11 @@ def evt3_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
         code = w >> 12
         if code == 2:  # the most frequent types first (ADDR_X, ADDR_Y, TIME_LOW)
             if valid:
-                x = w & 0x7FF
-                if x >= width or y >= height:
-                    err = 3
+                err, n, last_t, dropped = _emit(th | tl, w & 0x7FF, y, (w >> 11) & 1, width,
+                                                height, drop, out_t, out_x, out_y, out_p, n,
+                                                last_t, dropped)
+                if err != 0:
                     break
-                t = th | tl
-                o = _order(t, last_t, drop)
-                if o == 2:
-                    err = 1
-                    break
-                if o == 1:
-                    dropped += 1
-                else:
-                    out_t[n] = t
-                    out_x[n] = x
-                    out_y[n] = y
-                    out_p[n] = (w >> 11) & 1
-                    n += 1
-                    last_t = t
             else:
                 st[S_NO_TIME] += 1
         elif code == 0:
@@ -141,34 +228,12 @@ def evt3_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
                         if (mask >> k) & 1:
                             st[S_NO_TIME] += 1
                 else:
-                    t = th | tl
-                    o = _order(t, last_t, drop)
-                    if o == 2:
-                        err = 1
+                    err, n, last_t, dropped = _emit_vector(th | tl, mask, nbits, bx, y, False,
+                                                           pol, width, height, drop, out_t,
+                                                           out_x, out_y, out_p, n, last_t,
+                                                           dropped)
+                    if err != 0:
                         break
-                    if y >= height:
-                        err = 3
-                        break
-                    if bx + nbits > width:  # rare: only then can a set bit be outside
-                        bad = False
-                        for k in range(nbits):
-                            if (mask >> k) & 1 and bx + k >= width:
-                                bad = True
-                        if bad:
-                            err = 3
-                            break
-                    for k in range(nbits):
-                        if (mask >> k) & 1:
-                            if o == 1:
-                                dropped += 1
-                            else:
-                                out_t[n] = t
-                                out_x[n] = bx + k
-                                out_y[n] = y
-                                out_p[n] = pol
-                                n += 1
-                    if o == 0:
-                        last_t = t
             bx += nbits
         elif code == 8:
             v = w & 0xFFF
@@ -188,21 +253,11 @@ def evt3_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
             err = 2
             break
         i += 1
-    if err != 0:
-        err_i = i
-    st[S_TIME_HIGH] = th
+    _save_clock(st, th, high_raw, loops, has_high)
     st[S_TIME_LOW] = tl
-    st[S_HIGH_RAW] = high_raw
-    st[S_LOOPS] = loops
-    st[S_HAS_HIGH] = has_high
     st[S_VALID] = valid
-    st[S_ROW] = y
-    st[S_BASE] = bx
-    st[S_POL] = pol
-    st[S_LAST_T] = last_t
-    st[S_DROPPED] = dropped
-    st[S_WORDS] += i - i0
-    return i, n, err, err_i
+    _save_vector(st, y, bx, pol)
+    return _finish_words(st, i0, i, n, err, last_t, dropped)
 
 
 # --------------------------------------------------------------------------- EVT 2.0
@@ -217,15 +272,10 @@ def evt2_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
     skipped and counted.
     """
     cap = out_t.shape[0]
-    th = st[S_TIME_HIGH]
-    high_raw = st[S_HIGH_RAW]
-    loops = st[S_LOOPS]
-    has_high = st[S_HAS_HIGH]
-    last_t = st[S_LAST_T]
-    dropped = st[S_DROPPED]
+    th, high_raw, loops, has_high = _load_clock(st)
+    last_t, dropped = st[S_LAST_T], st[S_DROPPED]
     n = n0
     err = 0
-    err_i = -1
     nw = words.shape[0]
     i = i0
     while i < nw:
@@ -235,25 +285,11 @@ def evt2_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
         code = w >> 28
         if code == 0 or code == 1:
             if has_high:
-                x = (w >> 11) & 0x7FF
-                y = w & 0x7FF
-                if x >= width or y >= height:
-                    err = 3
+                err, n, last_t, dropped = _emit(th | ((w >> 22) & 0x3F), (w >> 11) & 0x7FF,
+                                                w & 0x7FF, code, width, height, drop, out_t,
+                                                out_x, out_y, out_p, n, last_t, dropped)
+                if err != 0:
                     break
-                t = th | ((w >> 22) & 0x3F)
-                o = _order(t, last_t, drop)
-                if o == 2:
-                    err = 1
-                    break
-                if o == 1:
-                    dropped += 1
-                else:
-                    out_t[n] = t
-                    out_x[n] = x
-                    out_y[n] = y
-                    out_p[n] = code
-                    n += 1
-                    last_t = t
             else:
                 st[S_NO_TIME] += 1
         elif code == 8:
@@ -274,16 +310,8 @@ def evt2_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
             err = 2
             break
         i += 1
-    if err != 0:
-        err_i = i
-    st[S_TIME_HIGH] = th
-    st[S_HIGH_RAW] = high_raw
-    st[S_LOOPS] = loops
-    st[S_HAS_HIGH] = has_high
-    st[S_LAST_T] = last_t
-    st[S_DROPPED] = dropped
-    st[S_WORDS] += i - i0
-    return i, n, err, err_i
+    _save_clock(st, th, high_raw, loops, has_high)
+    return _finish_words(st, i0, i, n, err, last_t, dropped)
 
 
 # --------------------------------------------------------------------------- libcaer_cmp
@@ -302,14 +330,10 @@ def libcaer_cmp_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height,
     cap = out_t.shape[0]
     th = st[S_TIME_HIGH]
     tl = st[S_TIME_LOW]
-    ex = st[S_ROW]
-    by = st[S_BASE]
-    pol = st[S_POL]
-    last_t = st[S_LAST_T]
-    dropped = st[S_DROPPED]
+    ex, by, pol = _load_vector(st)
+    last_t, dropped = st[S_LAST_T], st[S_DROPPED]
     n = n0
     err = 0
-    err_i = -1
     nw = words.shape[0]
     i = i0
     while i < nw:
@@ -324,24 +348,11 @@ def libcaer_cmp_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height,
         elif code == 2:
             ex = w & 0x7FF
         elif code == 3:
-            y = w & 0x7FF
-            if ex >= width or y >= height:
-                err = 3
+            err, n, last_t, dropped = _emit(time_base_us + (th | tl), ex, w & 0x7FF,
+                                            (w >> 11) & 1, width, height, drop, out_t, out_x,
+                                            out_y, out_p, n, last_t, dropped)
+            if err != 0:
                 break
-            t = time_base_us + (th | tl)
-            o = _order(t, last_t, drop)
-            if o == 2:
-                err = 1
-                break
-            if o == 1:
-                dropped += 1
-            else:
-                out_t[n] = t
-                out_x[n] = ex
-                out_y[n] = y
-                out_p[n] = (w >> 11) & 1
-                n += 1
-                last_t = t
         elif code == 4:
             by = w & 0x7FF
             pol = (w >> 11) & 1
@@ -349,46 +360,20 @@ def libcaer_cmp_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height,
             nbits = 8 if code == 5 else 12
             mask = w & 0xFF if code == 5 else w & 0xFFF
             if mask != 0:
-                t = time_base_us + (th | tl)
-                o = _order(t, last_t, drop)
-                if o == 2:
-                    err = 1
+                err, n, last_t, dropped = _emit_vector(time_base_us + (th | tl), mask, nbits, ex,
+                                                       by, True, pol, width, height, drop, out_t,
+                                                       out_x, out_y, out_p, n, last_t, dropped)
+                if err != 0:
                     break
-                bad = ex >= width
-                for k in range(nbits):
-                    if (mask >> k) & 1 and by + k >= height:
-                        bad = True
-                if bad:
-                    err = 3
-                    break
-                for k in range(nbits):
-                    if (mask >> k) & 1:
-                        if o == 1:
-                            dropped += 1
-                        else:
-                            out_t[n] = t
-                            out_x[n] = ex
-                            out_y[n] = by + k
-                            out_p[n] = pol
-                            n += 1
-                if o == 0:
-                    last_t = t
             by += nbits
         else:
             err = 2
             break
         i += 1
-    if err != 0:
-        err_i = i
     st[S_TIME_HIGH] = th
     st[S_TIME_LOW] = tl
-    st[S_ROW] = ex
-    st[S_BASE] = by
-    st[S_POL] = pol
-    st[S_LAST_T] = last_t
-    st[S_DROPPED] = dropped
-    st[S_WORDS] += i - i0
-    return i, n, err, err_i
+    _save_vector(st, ex, by, pol)
+    return _finish_words(st, i0, i, n, err, last_t, dropped)
 
 
 # --------------------------------------------------------------------------- libcaer
@@ -406,11 +391,9 @@ def libcaer_decode(pairs, i0, out_t, out_x, out_y, out_p, n0, width, height, dro
     cap = out_t.shape[0]
     high = st[S_TIME_HIGH]
     ts_last = st[S_TIME_LOW]
-    last_t = st[S_LAST_T]
-    dropped = st[S_DROPPED]
+    last_t, dropped = st[S_LAST_T], st[S_DROPPED]
     n = n0
     err = 0
-    err_i = -1
     ne = pairs.shape[0]
     i = i0
     while i < ne:
@@ -424,34 +407,15 @@ def libcaer_decode(pairs, i0, out_t, out_x, out_y, out_p, n0, width, height, dro
         if ts < ts_last:
             high += np.int64(1) << 31
         ts_last = ts
-        x = (d >> 17) & 0x7FFF
-        y = (d >> 2) & 0x7FFF
-        if x >= width or y >= height:
-            err = 3
+        err, n, last_t, dropped = _emit(time_base_us + high + ts, (d >> 17) & 0x7FFF,
+                                        (d >> 2) & 0x7FFF, (d >> 1) & 1, width, height, drop,
+                                        out_t, out_x, out_y, out_p, n, last_t, dropped)
+        if err != 0:
             break
-        t = time_base_us + high + ts
-        o = _order(t, last_t, drop)
-        if o == 2:
-            err = 1
-            break
-        if o == 1:
-            dropped += 1
-        else:
-            out_t[n] = t
-            out_x[n] = x
-            out_y[n] = y
-            out_p[n] = (d >> 1) & 1
-            n += 1
-            last_t = t
         i += 1
-    if err != 0:
-        err_i = i
     st[S_TIME_HIGH] = high
     st[S_TIME_LOW] = ts_last
-    st[S_LAST_T] = last_t
-    st[S_DROPPED] = dropped
-    st[S_WORDS] += i - i0
-    return i, n, err, err_i
+    return _finish_words(st, i0, i, n, err, last_t, dropped)
 
 
 # --------------------------------------------------------------------------- dvs_msgs
@@ -469,11 +433,9 @@ def dvs_events_decode(xy, sec_nsec, pol, signed_sec, k0, k1, out_t, out_x, out_y
     Checks ``nsec < 1e9``, polarity 0/1, the sensor bounds and the order policy;
     ``t = sec * 10**6 + nsec // 1000``.
     """
-    last_t = st[S_LAST_T]
-    dropped = st[S_DROPPED]
+    last_t, dropped = st[S_LAST_T], st[S_DROPPED]
     n = n0
     err = 0
-    err_i = -1
     k = k0
     while k < k1:
         a = np.int64(xy[k])
@@ -486,30 +448,14 @@ def dvs_events_decode(xy, sec_nsec, pol, signed_sec, k0, k1, out_t, out_x, out_y
         if ns >= 1_000_000_000 or p > 1:
             err = 4
             break
-        if xx >= width or yy >= height:
-            err = 3
-            break
         if signed_sec and sec >= 2**31:
             sec -= 2**32
-        t = sec * 1_000_000 + ns // 1000
-        if t < last_t:
-            if not drop:
-                err = 1
-                break
-            dropped += 1
-        else:
-            out_t[n] = t
-            out_x[n] = xx
-            out_y[n] = yy
-            out_p[n] = p
-            n += 1
-            last_t = t
+        err, n, last_t, dropped = _emit(sec * 1_000_000 + ns // 1000, xx, yy, p, width, height,
+                                        drop, out_t, out_x, out_y, out_p, n, last_t, dropped)
+        if err != 0:
+            break
         k += 1
-    if err != 0:
-        err_i = k
-    st[S_LAST_T] = last_t
-    st[S_DROPPED] = dropped
-    return k, n, err, err_i
+    return _finish(st, k, n, err, last_t, dropped)
 
 
 # --------------------------------------------------------------------------- decoded columns
@@ -522,11 +468,9 @@ def columns_decode(t, x, y, p, k0, k1, out_t, out_x, out_y, out_p, n0, width, he
     full; returns ``(k, n, err, err_i)`` like the word decoders.
     """
     cap = out_t.shape[0]
-    last_t = st[S_LAST_T]
-    dropped = st[S_DROPPED]
+    last_t, dropped = st[S_LAST_T], st[S_DROPPED]
     n = n0
     err = 0
-    err_i = -1
     k = k0
     while k < k1 and n < cap:
         tt = np.int64(t[k])
@@ -536,28 +480,12 @@ def columns_decode(t, x, y, p, k0, k1, out_t, out_x, out_y, out_p, n0, width, he
         if tt < 0 or pp > 1:
             err = 4
             break
-        if xx >= width or yy >= height:
-            err = 3
+        err, n, last_t, dropped = _emit(tt, xx, yy, pp, width, height, drop, out_t, out_x,
+                                        out_y, out_p, n, last_t, dropped)
+        if err != 0:
             break
-        o = _order(tt, last_t, drop)
-        if o == 2:
-            err = 1
-            break
-        if o == 1:
-            dropped += 1
-        else:
-            out_t[n] = tt
-            out_x[n] = xx
-            out_y[n] = yy
-            out_p[n] = pp
-            n += 1
-            last_t = tt
         k += 1
-    if err != 0:
-        err_i = k
-    st[S_LAST_T] = last_t
-    st[S_DROPPED] = dropped
-    return k, n, err, err_i
+    return _finish(st, k, n, err, last_t, dropped)
 
 
 @njit(cache=True)
