@@ -5,16 +5,17 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 import numpy as np
-from rich.console import Console
-from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
 from evslip.core import SensorGeometry
 from evslip.errors import ConfigError
 from evslip.io import DEFAULT_CHUNK_SIZE, EventStream, detect_format, open_events, write_events
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 _BAG_FORMATS = ("rosbag1", "rosbag2")
 
@@ -73,6 +74,10 @@ def _open(path: str, topic: str | None, chunk_size: int, width: int | None = Non
 
 
 def _progress(what: str, total: int | None) -> Progress:
+    # rich is imported only by the commands that draw a progress bar (start-up time)
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
     console = Console(stderr=True)
     columns = [SpinnerColumn(), TextColumn(f"[bold]{what}"), BarColumn(),
                TextColumn("{task.completed:,.0f} events"), TimeElapsedColumn()]

@@ -9,6 +9,7 @@ exit code 2, never a traceback.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import pkgutil
 import sys
 
@@ -21,7 +22,35 @@ EXIT_USER_ERROR = 2
 
 
 class GuardedGroup(click.Group):
-    """A click group that reports evslip's typed errors (and missing files) without a traceback."""
+    """A click group that reports evslip's typed errors (and missing files) without a traceback.
+
+    Subcommand modules are imported on demand: ``evslip NAME`` first imports only
+    ``cmd_NAME`` and falls back to all of them (``--help`` lists all), so one command does not
+    pay for the imports of the others (numba, rich, ...).
+    """
+
+    _loaded = False
+
+    def _load_all(self) -> None:
+        if not self._loaded:
+            self._loaded = True
+            _register_commands(self)
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        self._load_all()
+        return super().list_commands(ctx)
+
+    def get_command(self, ctx: click.Context, name: str):
+        command = super().get_command(ctx, name)
+        if command is None and not self._loaded and name.isidentifier() \
+                and importlib.util.find_spec(f"evslip.cli.cmd_{name}") is not None:
+            for candidate in importlib.import_module(f"evslip.cli.cmd_{name}").COMMANDS:
+                self.add_command(candidate)
+            command = super().get_command(ctx, name)
+        if command is None:
+            self._load_all()
+            command = super().get_command(ctx, name)
+        return command
 
     def invoke(self, ctx: click.Context):
         try:
@@ -48,10 +77,8 @@ def _register_commands(group: click.Group) -> None:
         if info.name.startswith("cmd_"):
             module = importlib.import_module(f"evslip.cli.{info.name}")
             for command in module.COMMANDS:
-                group.add_command(command)
-
-
-_register_commands(cli)
+                if command.name not in group.commands:
+                    group.add_command(command)
 
 
 def main(argv: list[str] | None = None) -> int:
