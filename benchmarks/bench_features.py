@@ -87,13 +87,22 @@ print(t1 - t0, t2 - t0, t3 - t0)
 """
 
 
-def cold_start_s() -> tuple[float, float, float]:
-    """Best of 3 fresh processes: (import, + first harris call, + fast and arcstar calls)."""
-    run = [sys.executable, "-c", COLD]
+#: Prepended to COLD to emulate the core install, which has no SciPy (the test extras bring it
+#: through scikit-fuzzy): numba's target context then skips its SciPy BLAS probe.
+HIDE_SCIPY = "import sys; sys.modules['scipy'] = None\n"
+
+
+def cold_start_s(hide_scipy: bool = False) -> tuple[float, float, float, float]:
+    """Best of 5 fresh processes: (import, + first harris call, + fast and arcstar calls, wall
+    time of the whole process including the interpreter's start and exit)."""
+    run = [sys.executable, "-c", (HIDE_SCIPY if hide_scipy else "") + COLD]
     subprocess.run(run, check=True, capture_output=True)  # fills the cache if it is empty
-    runs = [tuple(map(float, subprocess.run(run, check=True, capture_output=True,
-                                            text=True).stdout.split())) for _ in range(3)]
-    return min(runs, key=lambda r: r[2])
+    runs = []
+    for _ in range(5):
+        start = time.perf_counter()
+        out = subprocess.run(run, check=True, capture_output=True, text=True).stdout
+        runs.append((*map(float, out.split()), time.perf_counter() - start))
+    return min(runs, key=lambda r: r[3])
 
 
 def main() -> int:
@@ -141,9 +150,13 @@ def main() -> int:
         print(f"{name} ({preset}): slowest stream {s:.1f}x the reference; {verdict} the "
               f"{GOAL[name]:g}x goal")
     print(f"load average after the run: {os.getloadavg()[0]:.2f}")
-    imp, first, total = cold_start_s()
-    print(f"cold start of a second process (JIT cache): import numpy + evslip.features {imp:.2f} s, "
-          f"+ first call (harris) {first:.2f} s, + first calls of fast and arcstar {total:.2f} s")
+    for hide, what in ((False, "this venv (SciPy installed by the test extras)"),
+                       (True, "SciPy hidden, as in the core install")):
+        imp, first, total, wall = cold_start_s(hide)
+        print(f"cold start of a second process (JIT cache), {what}: import numpy + "
+              f"evslip.features {imp:.2f} s, + first call (harris) {first:.2f} s, + first calls "
+              f"of fast and arcstar {total:.2f} s; whole process incl. interpreter start and "
+              f"exit {wall:.2f} s")
     return 0
 
 
