@@ -67,3 +67,21 @@ def test_detect_finds_the_simulated_slip_near_the_truth_onset(load_run):
 def test_simulate_rejects_bad_input(tmp_path, capsys):
     assert main(["simulate", "load", "--duration", "-1", "--out", str(tmp_path / "x")]) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_sampling_option_shortens_the_quiet_stage(tmp_path):
+    out = tmp_path / "short"
+    code = main(["simulate", "lift-slip", "--seed", "3", "--sampling", "0.25", "--duration",
+                 "0.3", "--no-bag", "--out", str(out), "--quiet"])
+    assert code == 0
+    truth = json.loads((out / "truth.json").read_text())
+    phases = {p["name"]: p for p in truth["phases"]}
+    assert phases["sampling"] == {"name": "sampling", "start_us": 0, "end_us": 250_000}
+    assert phases["grasp"]["start_us"] == 250_000
+
+
+@pytest.mark.parametrize("args", [["--sampling", "-1"], ["--sampling", "99"]])
+def test_bad_sampling_is_a_clear_error(tmp_path, capsys, args):
+    code = main(["simulate", "lift-slip", *args, "--out", str(tmp_path / "x"), "--quiet"])
+    assert code == 2
+    assert "sampling" in capsys.readouterr().err

@@ -19,6 +19,9 @@ _NOISE = ("clean", "davis240c", "noisy")
               help="Seeds the scenario (drop height, timing, offsets) and every noise source.")
 @click.option("--duration", "duration_s", type=float, default=None,
               help="Seconds to simulate (default: the scenario's length).")
+@click.option("--sampling", "sampling_s", type=float, default=None,
+              help="Seconds of the quiet sampling stage before the grasp; the scenario's "
+                   "later phases move with it (default: the scenario's, 1 s).")
 @click.option("--noise", type=click.Choice(_NOISE), default="davis240c", show_default=True,
               help="DVS pixel-model preset.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
@@ -26,18 +29,23 @@ _NOISE = ("clean", "davis240c", "noisy")
 @click.option("--no-bag", is_flag=True, help="Skip the ROS 1 bag.")
 @click.option("--overwrite", is_flag=True, help="Replace existing files in --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def simulate(scenario, seed, duration_s, noise, out_dir, no_bag, overwrite, quiet):
+def simulate(scenario, seed, duration_s, sampling_s, noise, out_dir, no_bag, overwrite, quiet):
     """Simulate SCENARIO (noise, load, load-noise, lift-slip, manipulation) and write its files.
 
     Every scenario starts with a quiet sampling stage; truth.json gives the slip onsets
     (``slip_onsets_us``) and the task phases.
     """
     from evslip.sim.outputs import write_outputs
+    from evslip.sim.scenarios import make_scenario
     from evslip.sim.simulation import Simulation
 
     if duration_s is not None and not (duration_s > 0):
         raise ConfigError(f"--duration must be positive, got {duration_s}")
-    sim = Simulation(scenario, seed=seed, noise=noise)
+    if sampling_s is not None and not (sampling_s >= 0):
+        raise ConfigError(f"--sampling must be >= 0 s, got {sampling_s}")
+    built = make_scenario(scenario, seed=seed,
+                          **({} if sampling_s is None else {"sampling_s": sampling_s}))
+    sim = Simulation(built, seed=seed, noise=noise)
     end_s = sim.scenario.duration_s if duration_s is None else duration_s
     if quiet:
         result = sim.run_open_loop(duration_s)
