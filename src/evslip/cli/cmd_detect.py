@@ -8,7 +8,12 @@ import math
 
 import click
 
-from evslip.cli.cmd_io import dropped_count, geometry_options, on_unsorted_option, reader_options
+from evslip.cli.io_options import (
+    dropped_count,
+    geometry_options,
+    on_unsorted_option,
+    reader_options,
+)
 from evslip.detection.detectors import APPROACHES
 from evslip.errors import ConfigError, DetectionError, EventFormatError
 

@@ -10,7 +10,12 @@ from typing import Any
 import click
 import numpy as np
 
-from evslip.cli.cmd_io import dropped_count, geometry_options, on_unsorted_option, reader_options
+from evslip.cli.io_options import (
+    dropped_count,
+    geometry_options,
+    on_unsorted_option,
+    reader_options,
+)
 from evslip.core import SensorGeometry
 from evslip.errors import ConfigError
 from evslip.features import DETECTORS, count_labels, make_detector

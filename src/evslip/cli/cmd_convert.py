@@ -1,0 +1,50 @@
+"""``evslip convert``: convert an event recording into another format (streaming)."""
+
+from __future__ import annotations
+
+import os
+
+import click
+
+from evslip.cli.io_options import (
+    dropped_count,
+    on_unsorted_option,
+    open_stream,
+    progress_bar,
+    tracked,
+)
+from evslip.errors import ConfigError
+from evslip.io import DEFAULT_CHUNK_SIZE, write_events
+
+
+@click.command("convert")
+@click.argument("src")
+@click.argument("dst")
+@click.option("--topic", default=None, help="Event topic of a ROS bag input.")
+@click.option("--chunk-size", type=click.IntRange(min=1), default=DEFAULT_CHUNK_SIZE,
+              show_default=True, help="Events per chunk (memory stays bounded by it).")
+@click.option("--format", "fmt", default=None,
+              type=click.Choice(["text", "npy", "npz", "hdf5", "rosbag1", "rosbag2"]),
+              help="Output format (default: from DST's extension; a path ending in / is a ROS 2 bag).")
+@click.option("--width", type=click.IntRange(min=1), default=None, help="Sensor width of SRC.")
+@click.option("--height", type=click.IntRange(min=1), default=None, help="Sensor height of SRC.")
+@on_unsorted_option
+def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | None,
+            width: int | None, height: int | None, on_unsorted: str) -> None:
+    """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, ROS 2 folder), streaming."""
+    if os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst):
+        raise ConfigError(f"convert: {dst} is the input file")
+    with open_stream(src, topic, chunk_size, width, height, on_unsorted) as stream:
+        total = len(stream) if hasattr(stream, "__len__") else None
+        with progress_bar(f"{os.path.basename(src)} -> {os.path.basename(dst.rstrip('/'))}",
+                          total) as bar:
+            task = bar.add_task("convert", total=total)
+            write_events(dst, tracked(stream, bar, task), geometry=stream.geometry,
+                         format=fmt)
+            done = int(bar.tasks[0].completed)
+        dropped = dropped_count(stream) if on_unsorted == "drop" else None
+    note = "" if dropped is None else f" (dropped {dropped:,} unsorted events)"
+    click.echo(f"wrote {done:,} events to {dst}{note}", err=True)
+
+
+COMMANDS = [convert]

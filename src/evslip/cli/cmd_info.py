@@ -1,0 +1,49 @@
+"""``evslip info``: describe an event recording (streaming)."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from evslip.cli.io_options import geometry_options, on_unsorted_option, open_stream, summarize
+from evslip.io import DEFAULT_CHUNK_SIZE
+
+
+@click.command("info")
+@click.argument("path")
+@click.option("--topic", default=None, help="Event topic of a ROS bag (default: found by type).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option("--chunk-size", type=click.IntRange(min=1), default=DEFAULT_CHUNK_SIZE,
+              show_default=True, help="Events read per chunk.")
+@on_unsorted_option
+@geometry_options
+def info(path: str, topic: str | None, as_json: bool, chunk_size: int, on_unsorted: str,
+         width: int | None, height: int | None) -> None:
+    """Describe the event recording PATH: counts, time span, rate, sensor size, bag topics."""
+    with open_stream(path, topic, chunk_size, width, height, on_unsorted) as stream:
+        summary = summarize(stream, on_unsorted)
+    if as_json:
+        click.echo(json.dumps(summary))
+        return
+    rate = summary["rate_eps"]
+    lines = [
+        f"file        {summary['path']} ({summary['format']})",
+        f"events      {summary['events']:,} (ON {summary['on']:,}, OFF {summary['off']:,})",
+        f"time        {summary['t_start_us']} .. {summary['t_end_us']} us "
+        f"(duration {summary['duration_us'] / 1e6:.6f} s)",
+        f"mean rate   {'-' if rate is None else f'{rate / 1e6:.3f} M events/s'}",
+        f"sensor      {summary['width']} x {summary['height']}",
+    ]
+    if "dropped" in summary:
+        dropped = summary["dropped"]
+        lines.append(f"dropped     {'unknown' if dropped is None else f'{dropped:,}'} unsorted "
+                     "events (--on-unsorted drop)")
+    if "topic" in summary:
+        lines.append(f"event topic {summary['topic']}")
+    for t in summary.get("topics", []):
+        lines.append(f"  topic {t['name']}  [{t['type']}]  {t['count']} messages")
+    click.echo("\n".join(lines))
+
+
+COMMANDS = [info]
