@@ -17,8 +17,10 @@ from .naive_arcstar import NaiveArcStar, arc_valid
 from .naive_fast import CIRCLE3, CIRCLE4
 
 
-@settings(max_examples=500, deadline=None)
-@given(st.sampled_from([(CIRCLE3, 3, 6), (CIRCLE4, 4, 8), (CIRCLE3, 2, 5), (CIRCLE4, 1, 9)]),
+@settings(max_examples=1500, deadline=None)
+@given(st.sampled_from([(CIRCLE3, 3, 6), (CIRCLE4, 4, 8), (CIRCLE3, 2, 5), (CIRCLE4, 1, 9),
+                        # min + max > n: sizes up to max are accepted beyond n - min
+                        (CIRCLE3, 3, 14), (CIRCLE3, 2, 15), (CIRCLE4, 4, 17), (CIRCLE4, 1, 19)]),
        st.data())
 def test_circle_test_equals_reference_loop(circle, data):
     # the kernel's arc growth (doubled buffer, early stop) against the literal twin's, on
@@ -44,6 +46,17 @@ def test_random_stream_matches_twin(filter_us):
                                    filter_us=filter_us).process(events)
     np.testing.assert_array_equal(labels, NaiveArcStar(24, 20, filter_us=filter_us).run(events))
     assert np.all(np.isnan(scores)) and (labels == CORNER).sum() > 0
+
+
+def test_wide_arc_ranges_match_twin():
+    # min + max > n: the reference accepts sizes up to max even beyond n - min
+    geometry = SensorGeometry(30, 24)
+    events = random_stream(np.random.default_rng(5), 8000, 30, 24, max_dt=40)
+    labels, _ = make_detector("arcstar", geometry=geometry, filter_us=0, small_arc_min=3,
+                              small_arc_max=14, large_arc_min=4, large_arc_max=17).process(events)
+    expected = NaiveArcStar(30, 24, filter_us=0, small=(3, 14), large=(4, 17)).run(events)
+    np.testing.assert_array_equal(labels, expected)
+    assert (labels == CORNER).sum() > 20
 
 
 @pytest.mark.parametrize("sequence", SEQUENCES)

@@ -45,11 +45,67 @@ def test_bad_input_is_refused_and_state_kept(name):
             det.process(bad)
     for key, value in before.items():
         np.testing.assert_array_equal(det.state[key], value)
+    # the refused chunks left no trace: the stream goes on as if they had never been sent
+    fresh = make_detector(name, geometry=GEOMETRY)
+    fresh.process(STREAM[:1000])
+    for mine, theirs in zip(det.process(STREAM[1000:]), fresh.process(STREAM[1000:]), strict=True):
+        np.testing.assert_array_equal(mine, theirs)
     with pytest.raises(EventFormatError):
         det.process(EventArray(make_events([1], [0], [0], [1]), SensorGeometry(10, 10)))
     det.reset()
     again = det.process(EventArray(STREAM[:1000], GEOMETRY))
     np.testing.assert_array_equal(again[0], good[0])
+
+
+LONG = random_stream(np.random.default_rng(37), 80_000, 28, 22, max_dt=20)
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_chunks_across_the_kept_buffer_sizes(name):
+    # chunks below, at and above the field buffers' first size (4096) and the largest size
+    # kept between calls (65536): the buffers grow, are reused, then bypassed
+    det = make_detector(name, geometry=GEOMETRY)
+    whole = det.process(LONG)
+    det.reset()
+    cuts = np.cumsum([10, 4096, 1, 4990, 3, 65536, 7])
+    parts = [det.process(chunk) for chunk in np.split(LONG, cuts)]
+    for k in (0, 1):
+        np.testing.assert_array_equal(np.concatenate([p[k] for p in parts]), whole[k])
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_copies_and_pickles_have_their_own_state(name):
+    import copy
+    import pickle
+
+    det = make_detector(name, geometry=GEOMETRY)
+    det.process(STREAM[:1500])
+    for twin in (copy.deepcopy(det), pickle.loads(pickle.dumps(det))):
+        before = {k: v.copy() for k, v in det.state.items()}
+        got = twin.process(STREAM[1500:])
+        for key, value in before.items():  # the original did not move
+            np.testing.assert_array_equal(det.state[key], value)
+        ref = make_detector(name, geometry=GEOMETRY)
+        ref.process(STREAM[:1500])
+        np.testing.assert_array_equal(got[0], ref.process(STREAM[1500:])[0])
+
+
+def test_a_subclass_run_is_used_and_a_detector_needs_one():
+    from evslip.features.base import FeatureDetector
+    from evslip.features.fast import FastDetector
+
+    class EveryOther(FastDetector):
+        def _run(self, t, x, y, p, labels, scores):
+            labels[::2] = 1
+
+    assert EveryOther().process(STREAM[:5])[0].tolist() == [1, 0, 1, 0, 1]
+
+    class Nothing(FeatureDetector):
+        def _new_state(self):
+            return {}
+
+    with pytest.raises(TypeError, match="neither"):
+        Nothing(None, GEOMETRY)
 
 
 @pytest.mark.parametrize("name", sorted(DETECTORS))

@@ -181,7 +181,8 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
         if fired < queue_size:
             continue  # the queue is not full yet: no score
         age_max = _age_threshold_from(ages, n, queue_size, fired, q0, c0)
-        guess[pol, cell_y, cell_x] = age_max
+        if fired > queue_size:  # (a full window's answer, NEVER_AGE - 1, is no start point)
+            guess[pol, cell_y, cell_x] = age_max
         for r in range(side):
             bits = 0
             for q in range(side):
@@ -355,11 +356,12 @@ def _arc_valid(buf, newest, low, n, min_thr, max_thr):
     (``docs/features.md``): the doubled buffer replaces its modulo; the reference's
     ``if side_min < seg_min: seg_min = side_min`` is a plain assignment, because the running
     minimum of the side being extended never exceeds the arc's minimum (the running minima of
-    the extensions never increase); the loop stops as soon as the length exceeds
-    ``n - min_thr`` (it never shrinks, and such a length is rejected); and it stops, rejecting,
-    as soon as the arc's minimum is the circle's minimum ``low``: from then on every extension
-    is ``>= seg_min`` (and ``seg_min`` stays ``low``), so the arc grows to all ``n > n - min_thr``
-    pixels (``1 <= min_thr < n``). That last one ends ~80 % of the small-circle tests on the
+    the extensions never increase); the loop stops as soon as the length exceeds both
+    ``n - min_thr`` and ``max_thr`` (it never shrinks, and such a length is rejected); and it
+    stops, rejecting, as soon as the arc's minimum is the circle's minimum ``low``: from then on
+    every extension is ``>= seg_min`` (and ``seg_min`` stays ``low``), so the arc grows to all
+    ``n`` pixels, more than both ``n - min_thr`` and ``max_thr`` (``1 <= min_thr <= max_thr <
+    n``). That last one ends ~80 % of the small-circle tests on the
     first 30k events of poster_translation / boxes_rotation (60-70 % right after the
     unconditional extensions), but only 4 % on the 3 M-event synthetic stream. (Branch-free
     selects, with or without look-ahead loads, measured 1.2-1.5x slower: the serial
@@ -388,7 +390,8 @@ def _arc_valid(buf, newest, low, n, min_thr, max_thr):
     if seg_min == low:
         return False
     size = min_thr
-    too_long = n - min_thr
+    # a size above both accepted ranges stays rejected (sizes never shrink)
+    too_long = max(n - min_thr, max_thr)
     while it < n:
         if rv > lv:
             if rv >= seg_min:

@@ -11,7 +11,7 @@ import numpy as np
 from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 
-#: Largest chunk whose field copies are kept for the next call (1 MiB of buffers).
+#: Largest chunk whose field copies are kept for the next call (0.8 MiB of buffers).
 _KEEP_EVENTS = 1 << 16
 
 
@@ -52,6 +52,9 @@ class FeatureDetector(ABC):
     def __init__(self, config: Any, geometry: SensorGeometry) -> None:
         if not isinstance(geometry, SensorGeometry):
             raise ConfigError(f"geometry must be a SensorGeometry, got {type(geometry).__name__}")
+        cls = type(self)
+        if cls._run is FeatureDetector._run and cls._bind is FeatureDetector._bind:
+            raise TypeError(f"{cls.__name__} implements neither _bind nor _run")
         self._config = config
         self._geometry = geometry
         self._buffers: tuple[np.ndarray, ...] | None = None
@@ -71,6 +74,7 @@ class FeatureDetector(ABC):
         """Forget every event seen: a fresh state, as after construction."""
         self.state: dict[str, np.ndarray] = self._new_state()
         self._bound: Callable[..., None] | None = None  # _bind() on the first chunk
+        self._bound_to: dict[str, np.ndarray] | None = None
         self._t_last = np.iinfo(np.int64).min
         self.events_seen = 0
 
@@ -115,8 +119,11 @@ class FeatureDetector(ABC):
         if not events.flags.c_contiguous:
             events = np.ascontiguousarray(events)
         t, x, y, p = self._field_buffers(n)
-        if self._bound is None:
-            self._bound = self._bind()
+        if self._bound is None or self._bound_to is not self.state:
+            # a subclass's own _run wins over an inherited _bind
+            self._bound = (self._run if type(self)._run is not FeatureDetector._run
+                           else self._bind())
+            self._bound_to = self.state
         bad, reason = _split_checked(events, self._geometry.width, self._geometry.height,
                                     self._t_last, t, x, y, p)
         if bad >= 0:
@@ -129,6 +136,13 @@ class FeatureDetector(ABC):
         self._t_last = int(t[n - 1])
         self.events_seen += n
         return labels, scores
+
+    def __getstate__(self) -> dict[str, Any]:
+        # copies and pickles get their own kernel call (the bound one holds this object's
+        # arrays) and no scratch buffers
+        state = self.__dict__.copy()
+        state.update(_bound=None, _bound_to=None, _buffers=None)
+        return state
 
     def _field_buffers(self, n: int) -> tuple[np.ndarray, ...]:
         """Contiguous ``t, x, y, p`` arrays of length ``n`` for the kernels. Kept between calls
@@ -148,10 +162,12 @@ class FeatureDetector(ABC):
     def _bind(self) -> Callable[..., None]:
         """The kernel call of this state: a callable ``run(t, x, y, p, labels, scores)``.
 
-        Built on the first chunk after each reset (numba is imported then, not with the
-        package: cold start), with the state arrays and parameters bound, so that a small
-        chunk costs one kernel dispatch and no attribute look-ups. The default calls
-        :meth:`_run`."""
+        Built on the first chunk after each reset or replacement of :attr:`state` (numba is
+        imported then, not with the package: cold start), with the state arrays and parameters
+        bound, so that a small chunk costs one kernel dispatch and no attribute look-ups. The
+        arrays of :attr:`state` are updated in place; replacing one of them (rather than the
+        whole dict, or calling :meth:`reset`) is not seen by the bound call. The default calls
+        :meth:`_run`; a subclass's own :meth:`_run` is used even when a base class binds."""
         return self._run
 
     def _run(self, t, x, y, p, labels, scores) -> None:
