@@ -1,13 +1,18 @@
-"""Play serialized dvs_msgs/EventArray messages into evslip-ros and record what it publishes.
+"""Play serialized dvs_msgs/EventArray (and geometry_msgs/WrenchStamped) messages into
+evslip-ros and record what it publishes.
 
 Runs under the *system* Python (Debian's rospy); imports nothing from evslip but the message
 definitions module, loaded by file path (it needs only genpy). Usage::
 
     /usr/bin/python3 ros_player.py MESSAGES OUT.json --msgdefs PATH --last-window-us T
-        --grasp-at-us T --monitor-at-us T [--timeout S]
+        --grasp-at-us T --monitor-at-us T [--wrench ROWS --wrench-topic TOPIC] [--timeout S]
 
 ``MESSAGES`` holds frames ``uint32 length, uint64 t_last_us, bytes``; they are published on
-``/dvs/events`` at the pace of their event times. The stages are driven over ROS, as a grasp
+``/dvs/events`` at the pace of their event times. ``ROWS`` holds F/T samples ``int64 t_us,
+6 float64 fx fy fz tx ty tz`` (little endian), published as Debian's
+``geometry_msgs/WrenchStamped`` (``header.stamp`` = ``t_us``) on ``--wrench-topic``,
+interleaved with the event messages in time order (a sample goes before a message whose last
+event is not older) and paced the same way. The stages are driven over ROS, as a grasp
 planner would: ``/evslip/start_sampling`` before the first message (after checking that
 ``/evslip/grasp`` is refused while no noise is sampled), ``/evslip/grasp`` once the frames up to
 ``--grasp-at-us`` are out, ``/evslip/start_monitoring`` once those up to ``--monitor-at-us`` are.
@@ -42,6 +47,8 @@ def main() -> int:
     ap.add_argument("--last-window-us", type=int, required=True)
     ap.add_argument("--grasp-at-us", type=int, required=True)
     ap.add_argument("--monitor-at-us", type=int, required=True)
+    ap.add_argument("--wrench", default=None)
+    ap.add_argument("--wrench-topic", default="/ft")
     ap.add_argument("--timeout", type=float, default=40.0)
     args = ap.parse_args()
     deadline = time.monotonic() + args.timeout
@@ -79,6 +86,10 @@ def main() -> int:
                 break
             n, t_last = struct.unpack("<IQ", head)
             frames.append((t_last, fh.read(n)))
+    samples = []
+    if args.wrench:
+        with open(args.wrench, "rb") as fh:
+            samples = list(struct.iter_unpack("<q6d", fh.read()))
 
     rospy.init_node("evslip_player", disable_signals=True)
     lock = threading.Lock()
@@ -95,6 +106,12 @@ def main() -> int:
             rospy.Subscriber("/evslip/slip", Bool, lambda m: slips.append(m.data),
                              queue_size=None)]
     pub = rospy.Publisher("/dvs/events", RawEventArray, queue_size=10_000)
+    pubs = [pub]
+    if samples:
+        from geometry_msgs.msg import WrenchStamped
+
+        wrench_pub = rospy.Publisher(args.wrench_topic, WrenchStamped, queue_size=10_000)
+        pubs.append(wrench_pub)
     services = ("start_sampling", "grasp", "start_monitoring", "stop")
     for name in services:
         rospy.wait_for_service("/evslip/" + name, timeout=max(1.0, deadline - time.monotonic()))
@@ -110,7 +127,8 @@ def main() -> int:
             calls.append([name, False, f"{type(exc).__name__}: {exc}"])
         return calls[-1]
 
-    while pub.get_num_connections() == 0 or subs[0].get_num_connections() == 0:
+    while (any(p.get_num_connections() == 0 for p in pubs)
+           or subs[0].get_num_connections() == 0):
         if time.monotonic() > deadline:
             print("player: the node never connected", file=sys.stderr)
             return 3
@@ -122,13 +140,37 @@ def main() -> int:
     pending = [(args.grasp_at_us, "grasp"), (args.monitor_at_us, "start_monitoring")]
     start_wall = time.monotonic()
     t_first = frames[0][0]
-    for t_last, buff in frames:
-        wait = (t_last - t_first) * 1e-6 - (time.monotonic() - start_wall)
+
+    def pace(t_us):
+        wait = (t_us - t_first) * 1e-6 - (time.monotonic() - start_wall)
         if wait > 0:
             time.sleep(wait)
+
+    sent_wrench = []
+    wi = 0
+
+    def publish_wrench(upto_us):
+        nonlocal wi
+        while wi < len(samples) and (upto_us is None or samples[wi][0] <= upto_us):
+            t_us, fx, fy, fz, tx, ty, tz = samples[wi]
+            pace(t_us)
+            msg = WrenchStamped()
+            msg.header.seq = wi
+            msg.header.stamp = rospy.Time(t_us // 1_000_000, (t_us % 1_000_000) * 1000)
+            msg.header.frame_id = "ft"
+            msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = fx, fy, fz
+            msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = tx, ty, tz
+            wrench_pub.publish(msg)
+            sent_wrench.append(list(samples[wi]))
+            wi += 1
+
+    for t_last, buff in frames:
+        publish_wrench(t_last)
+        pace(t_last)
         pub.publish(RawEventArray(buff))
         while pending and t_last >= pending[0][0]:
             call(pending.pop(0)[1])
+    publish_wrench(None)  # the samples after the last event
 
     def complete():
         with lock:
@@ -144,7 +186,7 @@ def main() -> int:
     with lock:
         result = {"windows": windows, "forces": forces, "slips": slips, "stop": stop,
                   "calls": calls,
-                  "complete": done, "published": len(frames)}
+                  "complete": done, "published": len(frames), "wrench_sent": sent_wrench}
     with open(args.out, "w") as fh:
         json.dump(result, fh)
     rospy.signal_shutdown("done")

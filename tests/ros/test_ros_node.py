@@ -7,10 +7,13 @@ the fingers slide along it. Starts ``roscore`` on 127.0.0.1 on a free port, the 
 venv's Python; it finds Debian's rospy itself) with the ``external`` task, and a player under
 the system Python that drives the stages through the node's ``~start_sampling`` / ``~grasp`` /
 ``~start_monitoring`` services, publishes the simulated events as ``dvs_msgs/EventArray`` and
-records what the node publishes. The node's slip onset must be the window in which the
-in-process pipeline sees the slip start on the same events, and hold the simulator's
-ground-truth slip onset or follow it by at most 30 ms. Every process started here is stopped by its PID in ``finally``.
-Skipped, with the reason, when ROS 1 or the simulator (``mujoco``) is not installed.
+the simulated F/T samples as ``geometry_msgs/WrenchStamped`` (on the node's ``~wrench_topic``,
+in time order with the events) and records what the node publishes. The node's slip onset
+must be the window in which the in-process pipeline sees the slip start on the same events,
+and hold the simulator's ground-truth slip onset or follow it by at most 30 ms; its run log
+must hold every F/T sample sent. Every process started here is stopped by its PID in
+``finally``. Skipped, with the reason, when ROS 1 (with ``geometry_msgs``) or the simulator
+(``mujoco``) is not installed.
 """
 
 from __future__ import annotations
@@ -50,12 +53,25 @@ def _ros_missing() -> str | None:
         return "roscore not found (Debian: apt-get install ros-core)"
     if not os.path.exists(SYSTEM_PYTHON):
         return f"{SYSTEM_PYTHON} not found"
-    probe = subprocess.run([SYSTEM_PYTHON, "-c", "import rospy, genpy, std_msgs.msg"],
-                           capture_output=True, timeout=30)
+    probe = subprocess.run([SYSTEM_PYTHON, "-c", _PROBE], capture_output=True, text=True,
+                           timeout=30)
     if probe.returncode:
-        return ("Debian's rospy/genpy/std_msgs are not importable by the system Python "
-                "(apt-get install python3-rospy python3-genpy python3-std-msgs)")
+        missing = probe.stdout.strip() or "rospy"
+        return (f"Debian's {missing} is not importable by the system Python (apt-get install "
+                "python3-rospy python3-genpy python3-std-msgs python3-geometry-msgs)")
     return None
+
+
+#: Prints the first module the player needs that the system Python cannot import.
+_PROBE = """
+import importlib, sys
+for name in ("rospy", "genpy", "std_msgs.msg", "geometry_msgs.msg"):
+    try:
+        importlib.import_module(name)
+    except ImportError:
+        print(name)
+        sys.exit(1)
+"""
 
 
 def _free_port() -> int:
@@ -94,7 +110,8 @@ ONSET_SLACK_US = 30_000
 
 @pytest.fixture(scope="module")
 def simulated():
-    """``(events as an EventArray, the simulator's ground truth, the scenario)``."""
+    """``(events as an EventArray, the simulator's ground truth, the scenario, the F/T
+    samples)``."""
     reason = _ros_missing()
     if reason:
         pytest.skip(reason)
@@ -108,7 +125,7 @@ def simulated():
     result = Simulation(scenario, seed=scenario.seed).run_open_loop()
     ea = EventArray(result.events, result.geometry,
                     {"format": "simulated", "scenario": scenario.name, "seed": scenario.seed})
-    return ea, result.truth, scenario
+    return ea, result.truth, scenario, result.wrench
 
 
 def _outputs(folder: Path) -> str:
@@ -128,6 +145,11 @@ TASK = TaskScript(name="external", sampling_us=None, grasp_us=None, min_force_pc
 #: this much later (event time), well before the lift.
 MONITOR_AFTER_GRASP_US = 30_000
 _EFFECTIVE = re.compile(r"^(\w+) from t = (\d+) us$")
+#: Where the player publishes the F/T samples (the node's ``~wrench_topic``).
+WRENCH_TOPIC = "/ft"
+#: One F/T sample as the player reads it: ``<q6d`` (time in us, forces in N, torques in N m).
+WRENCH_ROW = np.dtype([("t", "<i8"), ("fx", "<f8"), ("fy", "<f8"), ("fz", "<f8"),
+                       ("tx", "<f8"), ("ty", "<f8"), ("tz", "<f8")])
 
 
 def _expected(ea: EventArray, calls: list, log_path: Path) -> Pipeline:
@@ -154,7 +176,7 @@ def _expected(ea: EventArray, calls: list, log_path: Path) -> Pipeline:
 
 
 def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
-    ea, truth, scenario = simulated
+    ea, truth, scenario, wrench = simulated
     ev = ea.events
     sampling_end_us = truth["sampling_us"][1]
     lift_us = round(scenario.moves[0].start_s * 1e6)
@@ -175,6 +197,10 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
             if b > a:
                 buff, _ = serialize_event_array(ev[a:b], ea.geometry, ros_version=1, seq=seq)
                 fh.write(struct.pack("<IQ", len(buff), int(ev["t"][b - 1])) + buff)
+    # the F/T model's samples over the whole trial, for the player to publish as WrenchStamped
+    assert len(wrench) > 400 and np.all(np.diff(wrench["t"]) > 0), wrench["t"][[0, -1]]
+    wrench_rows = tmp_path / "wrench.bin"
+    wrench.astype(WRENCH_ROW).tofile(wrench_rows)
 
     port = _free_port()
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
@@ -204,7 +230,7 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
             [sys.executable, "-m", "evslip.ros.node", "__name:=evslip", "_task:=external",
              f"_min_force_pct:={TASK.min_force_pct}", f"_max_force_pct:={TASK.max_force_pct}",
              f"_width:={ea.geometry.width}", f"_height:={ea.geometry.height}",
-             f"_log:={log_path}"],
+             f"_log:={log_path}", f"_wrench_topic:={WRENCH_TOPIC}"],
             env=env, cwd=REPO, stdout=node_out, stderr=subprocess.STDOUT,
             start_new_session=True)
         player = subprocess.Popen(
@@ -212,6 +238,7 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
              "--msgdefs", str(MSGDEFS), "--last-window-us", str(last_window),
              "--grasp-at-us", str(sampling_end_us),
              "--monitor-at-us", str(sampling_end_us + MONITOR_AFTER_GRASP_US),
+             "--wrench", str(wrench_rows), "--wrench-topic", WRENCH_TOPIC,
              "--timeout", "40"],
             env=env, cwd=tmp_path, stdout=player_out, stderr=subprocess.STDOUT,
             start_new_session=True)
@@ -275,3 +302,13 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
     assert [r["force_pct"] for r in run.commands if r["status"] != 1] == \
         pytest.approx(expected_forces)
     assert run.episode_list()[0].start_us == onset
+    # every F/T sample the player sent before ``~stop`` is in the log, in order: times (us) as
+    # stamped, forces (N) and torques (N m) as sent
+    sent = np.array([tuple(r) for r in got["wrench_sent"]], dtype=WRENCH_ROW)
+    assert sent.tolist() == wrench.astype(WRENCH_ROW).tolist()  # all, before the stop
+    logged = run.wrench
+    assert len(logged) == len(sent)
+    assert logged["t"].tolist() == sent["t"].tolist()
+    for name in ("fx", "fy", "fz", "tx", "ty", "tz"):
+        np.testing.assert_allclose(logged[name], sent[name], rtol=np.finfo(np.float32).eps,
+                                   atol=1e-9, err_msg=name)
