@@ -3,6 +3,7 @@ Ctrl-C. And the force invariant under random faults."""
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -16,7 +17,7 @@ from evslip.runtime.pipeline import Pipeline
 from evslip.runtime.runlog import COMMAND_FAILED, COMMAND_RETRIED, RunLogWriter, read_runlog
 from evslip.runtime.runner import LiveSession, run
 from evslip.runtime.sinks import CallbackSink
-from evslip.runtime.sources import QueueSource, ReplaySource
+from evslip.runtime.sources import WRENCH_DTYPE, QueueSource, ReplaySource
 from evslip.runtime.stages import TaskScript
 from runtime.helpers import commands_of, run_replay
 from runtime.synthetic import slip_recording
@@ -89,6 +90,34 @@ def test_stalled_live_source_advances_by_the_wall_clock(synthetic):
     assert p.n_slip_windows == 0 and p.episodes == []
     summary = session.stop()
     assert summary["slip_windows"] == 0 and session.status == "complete"
+
+
+def test_stalled_camera_next_to_a_live_ft_stream_still_advances(synthetic):
+    # F/T rows keep arriving (every 5 ms) while the camera is silent: the windows must still
+    # close by the wall clock, and the F/T rows still reach the pipeline
+    ev = synthetic.events
+    t0 = int(ev["t"][0])
+    src = QueueSource(DAVIS240C, stall_timeout_s=0.02)
+    src.put(ev[:100])
+    packets = []
+    wrench = np.zeros(1, dtype=WRENCH_DTYPE)
+
+    def feed_ft():
+        for k in range(40):
+            wrench["t"] = t0 + k * 5000
+            src.put(QueueSource.NO_EVENTS, wrench.copy())
+            time.sleep(0.005)
+        src.close()
+
+    producer = threading.Thread(target=feed_ft)
+    producer.start()
+    for packet in src:
+        packets.append(packet)
+    producer.join()
+    advances = [pk.until_us for pk in packets if pk.until_us is not None]
+    assert src.stalls >= 4 and len(advances) == src.stalls
+    assert advances == sorted(advances) and advances[-1] - int(ev["t"][99]) >= 80_000
+    assert sum(pk.wrench is not None and len(pk.wrench) for pk in packets) == 40
 
 
 def test_backwards_timestamps_are_dropped_and_reported(synthetic, reference):

@@ -45,6 +45,7 @@ import numpy as np
 from evslip.detection.episodes import Episode
 from evslip.detection.windows import WindowCounts
 from evslip.errors import EventFormatError
+from evslip.io.rosbag import WRENCH_DTYPE
 
 FORMAT = "evslip-runlog"
 VERSION = 1
@@ -62,8 +63,6 @@ EPISODE_DTYPE = np.dtype([(f.name, "?" if f.type in (bool, "bool") else "<i8")
 COMMAND_DTYPE = np.dtype([("t_us", "<i8"), ("window_start_us", "<i8"), ("force_pct", "<f8"),
                           ("proposed_pct", "<f8"), ("status", "u1"), ("attempts", "u1"),
                           ("latency_us", "<f4")])
-WRENCH_DTYPE = np.dtype([("t", "<i8"), ("fx", "<f8"), ("fy", "<f8"), ("fz", "<f8"),
-                         ("tx", "<f8"), ("ty", "<f8"), ("tz", "<f8")])
 STAGE_DTYPE = np.dtype([("t_us", "<i8"), ("stage", "u1"), ("previous", "u1"), ("reason", "S16")])
 FAULT_DTYPE = np.dtype([("t_us", "<i8"), ("kind", "S24"), ("message", "S240")])
 

@@ -300,9 +300,10 @@ class _QueueItem:
 class QueueSource:
     """A push source: producers call :meth:`put` from any thread; the pipeline iterates.
 
-    When nothing arrives for ``stall_timeout_s`` (a stalled driver, a cut cable), the source
-    yields an empty packet whose ``until_us`` is the last event time plus the wall time elapsed
-    since it arrived, so windows keep closing on time (empty, hence no slip). Events arriving
+    When no events arrive for ``stall_timeout_s`` (a stalled driver, a cut cable; F/T rows alone
+    do not count), the source yields an empty packet whose ``until_us`` is the last event time
+    plus the wall time elapsed since it arrived, every ``stall_timeout_s``, so windows keep
+    closing on time (empty, hence no slip). Events arriving
     later with older timestamps are then dropped by the pipeline's backwards-time policy.
 
     Parameters
@@ -345,28 +346,41 @@ class QueueSource:
         return self._closed.is_set()
 
     def __iter__(self) -> Iterator[Packet]:
+        # The stall clock runs from the last packet *with events*: F/T rows alone (a live
+        # wrench topic next to a dead camera) must not keep the windows from closing.
+        step_ns = None if self.stall_timeout_s is None else int(self.stall_timeout_s * 1e9)
         last_t: int | None = None
         last_arrival = time.perf_counter_ns()
+        due_ns: int | None = None  # when time is next advanced by the wall clock
         advanced_to: int | None = None
         while True:
+            if due_ns is None:
+                timeout = self.stall_timeout_s
+            else:
+                timeout = max(0.0, (due_ns - time.perf_counter_ns()) / 1e9)
             try:
-                item = self._queue.get(timeout=self.stall_timeout_s)
+                item = self._queue.get(timeout=timeout)
             except queue.Empty:
-                if last_t is None:
-                    continue
-                elapsed_us = (time.perf_counter_ns() - last_arrival) // 1000
-                until = last_t + int(elapsed_us)
-                if advanced_to is None or until > advanced_to:
-                    advanced_to = until
-                    self.stalls += 1
-                    yield Packet(_NO_EVENTS, until)
-                continue
+                item = None
             if item is _CLOSED:
                 return
-            if item.events.size:
-                last_t = max(int(item.events["t"][-1]), last_t if last_t is not None else -2**62)
-                last_arrival = item.arrived_ns
-            yield Packet(item.events, None, item.wrench)
+            if item is not None:
+                if item.events.size:
+                    last_t = max(int(item.events["t"][-1]),
+                                 last_t if last_t is not None else -2**62)
+                    last_arrival = item.arrived_ns
+                    if step_ns is not None:
+                        due_ns = last_arrival + step_ns
+                yield Packet(item.events, None, item.wrench)
+            if due_ns is not None and last_t is not None:
+                now = time.perf_counter_ns()
+                if now >= due_ns:
+                    until = last_t + (now - last_arrival) // 1000
+                    if advanced_to is None or until > advanced_to:
+                        advanced_to = until
+                        self.stalls += 1
+                        yield Packet(_NO_EVENTS, until)
+                    due_ns = now + step_ns
 
 
 class RosTopicSource(QueueSource):

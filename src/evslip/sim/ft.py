@@ -25,11 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from evslip.errors import ConfigError
+from evslip.io.rosbag import WRENCH_DTYPE  # noqa: F401  (the F/T rows' dtype, re-exported)
 
 #: F/T samples: ``t`` int64 us, forces (N) and torques (N m) in the sensor frame. The same
-#: fields as :func:`evslip.io.rosbag.read_wrench` returns.
-WRENCH_DTYPE = np.dtype([("t", "<i8"), ("fx", "<f8"), ("fy", "<f8"), ("fz", "<f8"),
-                         ("tx", "<f8"), ("ty", "<f8"), ("tz", "<f8")])
 
 #: Rows are the sensor axes in world coordinates (see the module docstring).
 SENSOR_FROM_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
