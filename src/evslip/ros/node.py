@@ -55,6 +55,27 @@ TASK_PARAMS = ("approach", "detector", "preset", "window_us", "sbias", "start_us
 _DURATIONS = ("start_us", "sampling_us", "grasp_us", "monitoring_us", "deadline_us")
 
 
+EVENTS_TYPE = "dvs_msgs/EventArray"
+WRENCH_TYPE = "geometry_msgs/WrenchStamped"
+
+
+def wrong_type(msg: Any, expected: str) -> str | None:
+    """The type the publisher declared for ``msg`` (a ``rospy.AnyMsg``) when it is not
+    ``expected``, else ``None``. AnyMsg takes every type, and bytes of another type can decode
+    into plausible garbage rather than an error, so the declared type is checked first.
+
+    >>> class Msg: _connection_header = {"type": "std_msgs/String"}
+    >>> wrong_type(Msg(), "dvs_msgs/EventArray")
+    'std_msgs/String'
+    >>> Msg._connection_header = {"type": "dvs_msgs/EventArray"}
+    >>> wrong_type(Msg(), "dvs_msgs/EventArray") is None
+    True
+    """
+    header = getattr(msg, "_connection_header", None) or {}
+    declared = header.get("type")
+    return None if declared in (None, "*", expected) else str(declared)
+
+
 def task_from_params(get: Any) -> stages.TaskScript:
     """The task of the node from ``get(name, default)`` (``rospy.get_param`` on ``~name``)."""
     path = get("task", "")
@@ -98,6 +119,7 @@ class SlipNode:
         self._pending: list[Any] = []
         self.session: LiveSession | None = None
         self._stopped = False
+        self._wrench_before_start = False
         self._window_cls = message_class("evslip_msgs/SlipWindow")
         self._pub_window = rospy.Publisher("~window", self._window_cls, queue_size=4096)
         self._pub_slip = rospy.Publisher("~slip", Bool, queue_size=16, latch=True)
@@ -156,6 +178,11 @@ class SlipNode:
         self._publish_stage(pipeline.stage.name)
 
     def _on_events(self, msg: Any) -> None:
+        declared = wrong_type(msg, EVENTS_TYPE)
+        if declared is not None:
+            self.rospy.logerr_throttle(5.0, f"evslip: {self.events_topic} carries {declared}, "
+                                            f"not {EVENTS_TYPE}; ignored")
+            return
         try:
             events, width, height = decode_dvs_message(msg._buff)
         except EvslipError as exc:
@@ -168,11 +195,22 @@ class SlipNode:
         self.session.source.put(events)
 
     def _on_wrench(self, msg: Any) -> None:
-        if self.session is not None:
-            try:
-                self.session.source.put(QueueSource.NO_EVENTS, decode_wrench_message(msg._buff))
-            except EvslipError as exc:
-                self.rospy.logerr_throttle(1.0, f"evslip: bad WrenchStamped: {exc}")
+        declared = wrong_type(msg, WRENCH_TYPE)
+        if declared is not None:
+            self.rospy.logerr_throttle(5.0, f"evslip: the wrench topic carries {declared}, "
+                                            f"not {WRENCH_TYPE}; ignored")
+            return
+        if self.session is None:
+            # the run starts with the first event message (sensor size unknown before)
+            if not self._wrench_before_start:
+                self._wrench_before_start = True
+                self.rospy.logwarn("evslip: F/T samples before the first event message are "
+                                   "not logged (set ~width and ~height to start at once)")
+            return
+        try:
+            self.session.source.put(QueueSource.NO_EVENTS, decode_wrench_message(msg._buff))
+        except EvslipError as exc:
+            self.rospy.logerr_throttle(1.0, f"evslip: bad WrenchStamped: {exc}")
 
     # -- services ------------------------------------------------------------------------------
     def _call(self, what: str) -> Any:

@@ -361,26 +361,24 @@ class QueueSource:
             try:
                 item = self._queue.get(timeout=timeout)
             except queue.Empty:
-                item = None
-            if item is _CLOSED:
-                return
-            if item is not None:
-                if item.events.size:
-                    last_t = max(int(item.events["t"][-1]),
-                                 last_t if last_t is not None else -2**62)
-                    last_arrival = item.arrived_ns
-                    if step_ns is not None:
-                        due_ns = last_arrival + step_ns
-                yield Packet(item.events, None, item.wrench)
-            if due_ns is not None and last_t is not None:
-                now = time.perf_counter_ns()
-                if now >= due_ns:
+                # nothing queued (a backlog is never a stall) and no events for a step
+                if due_ns is not None:
+                    now = time.perf_counter_ns()
                     until = last_t + (now - last_arrival) // 1000
                     if advanced_to is None or until > advanced_to:
                         advanced_to = until
                         self.stalls += 1
                         yield Packet(_NO_EVENTS, until)
                     due_ns = now + step_ns
+                continue
+            if item is _CLOSED:
+                return
+            if item.events.size:
+                last_t = max(int(item.events["t"][-1]), last_t if last_t is not None else -2**62)
+                last_arrival = item.arrived_ns
+                if step_ns is not None:
+                    due_ns = last_arrival + step_ns
+            yield Packet(item.events, None, item.wrench)
 
 
 class RosTopicSource(QueueSource):
