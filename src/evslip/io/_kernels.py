@@ -40,6 +40,39 @@ def _is_blank(c):
     return c == 32 or c == 9
 
 
+@njit(cache=True, inline="always")
+def _is_fast_sep(c):
+    """The separators :func:`parse_text_fast` takes between fields: space, tab, comma."""
+    return c == 32 or c == 9 or c == 44
+
+
+#: :func:`_check_event` result for an event dropped as out of order (``CHECK_DROP``).
+_DROP = -1
+
+
+# Only numbers in and out: a helper taking the arrays costs reference counting per line
+# in the hot loop (numba 0.68), which made the fast kernel 5-40 % slower.
+@njit(cache=True, inline="always")
+def _check_event(check_mode, has_last, last_t, width, height, t, x, y):
+    """Order, then bounds, of one parsed event: 0 (keep it), ``_DROP``, ``ERR_UNSORTED`` or
+    ``ERR_OUTSIDE``; the one check both kernels make before writing an event."""
+    if check_mode != CHECK_NONE and has_last and t < last_t:
+        return ERR_UNSORTED if check_mode == CHECK_ERROR else _DROP
+    if width > 0 and (x >= width or y >= height):
+        return ERR_OUTSIDE
+    return 0
+
+
+@njit(cache=True, inline="always")
+def _emit(out_t, out_x, out_y, out_p, n_out, t, x, y, p):
+    """Write one event at ``out[n_out]``; return the new count."""
+    out_t[n_out] = t
+    out_x[n_out] = x
+    out_y[n_out] = y
+    out_p[n_out] = p
+    return n_out + 1
+
+
 @njit(cache=True)
 def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode, has_last,
                last_t, width, height, out_t, out_x, out_y, out_p, n_out, max_line, one_line):
@@ -288,19 +321,13 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
         if p != 0 and p != 1 and p != -1:
             return ERROR, line_start, n_out, has_last, last_t, dropped, ERR_POLARITY, line_start
         pos = j
-        if check_mode != CHECK_NONE and has_last and t < last_t:
-            if check_mode == CHECK_ERROR:
-                return (ERROR, line_start, n_out, has_last, last_t, dropped, ERR_UNSORTED,
-                        line_start)
+        err = _check_event(check_mode, has_last, last_t, width, height, t, x, y)
+        if err == _DROP:
             dropped += 1
             continue
-        if width > 0 and (x >= width or y >= height):
-            return ERROR, line_start, n_out, has_last, last_t, dropped, ERR_OUTSIDE, line_start
-        out_t[n_out] = t
-        out_x[n_out] = x
-        out_y[n_out] = y
-        out_p[n_out] = 1 if p == 1 else 0
-        n_out += 1
+        if err != 0:
+            return ERROR, line_start, n_out, has_last, last_t, dropped, err, line_start
+        n_out = _emit(out_t, out_x, out_y, out_p, n_out, t, x, y, 1 if p == 1 else 0)
         has_last = True
         last_t = t
 
@@ -382,77 +409,52 @@ def parse_text_fast(buf, pos, end, seconds, check_mode, has_last, last_t, width,
         if n_out >= cap:
             return FULL, pos, n_out, has_last, last_t, dropped
         j = pos
-        # ---- time
-        ip = np.int64(0)
-        nd = 0
-        while j < end:
-            c = buf[j]
-            if c < 48 or c > 57:
-                break
-            ip = ip * 10 + (c - 48)
-            nd += 1
-            j += 1
-        if j >= end:
-            return NEED_MORE, pos, n_out, has_last, last_t, dropped
-        if nd == 0 or nd > 12:
-            return SLOW_LINE, pos, n_out, has_last, last_t, dropped
-        t = ip
-        if seconds:
-            frac = np.int64(0)
-            fd = 0
-            if buf[j] == 46:
-                j += 1
-                while j < end:
-                    c = buf[j]
-                    if c < 48 or c > 57:
-                        break
-                    if fd < 6:
-                        frac = frac * 10 + (c - 48)
-                        fd += 1
-                    j += 1
-                if j >= end:
-                    return NEED_MORE, pos, n_out, has_last, last_t, dropped
-            while fd < 6:
-                frac *= 10
-                fd += 1
-            t = ip * 1000000 + frac
-        c = buf[j]
-        if not (c == 32 or c == 9 or c == 44):
-            return SLOW_LINE, pos, n_out, has_last, last_t, dropped
-        j += 1
-        # ---- x, y
+        # ---- t, x, y: digits (t up to 12, and its fraction when ``seconds``; x, y up to 5),
+        # each followed by one separator (after y, p must follow)
+        t = np.int64(0)
         x = 0
-        nd = 0
-        while j < end:
-            c = buf[j]
-            if c < 48 or c > 57:
-                break
-            x = x * 10 + (c - 48)
-            nd += 1
-            j += 1
-        if j >= end:
-            return NEED_MORE, pos, n_out, has_last, last_t, dropped
-        c = buf[j]
-        if nd == 0 or nd > 5 or not (c == 32 or c == 9 or c == 44):
-            return SLOW_LINE, pos, n_out, has_last, last_t, dropped
-        j += 1
         y = 0
-        nd = 0
-        while j < end:
-            c = buf[j]
-            if c < 48 or c > 57:
-                break
-            y = y * 10 + (c - 48)
-            nd += 1
+        for f in range(3):
+            v = np.int64(0)
+            nd = 0
+            while j < end:
+                c = buf[j]
+                if c < 48 or c > 57:
+                    break
+                v = v * 10 + (c - 48)
+                nd += 1
+                j += 1
+            if f == 0 and seconds:
+                frac = np.int64(0)
+                fd = 0
+                if j < end and buf[j] == 46:
+                    j += 1
+                    while j < end:
+                        c = buf[j]
+                        if c < 48 or c > 57:
+                            break
+                        if fd < 6:
+                            frac = frac * 10 + (c - 48)
+                            fd += 1
+                        j += 1
+                while fd < 6:
+                    frac *= 10
+                    fd += 1
+                v = v * 1000000 + frac
+            if j >= end or (f == 2 and j + 1 >= end):
+                return NEED_MORE, pos, n_out, has_last, last_t, dropped
+            if nd == 0 or nd > (12 if f == 0 else 5) or not _is_fast_sep(buf[j]):
+                return SLOW_LINE, pos, n_out, has_last, last_t, dropped
             j += 1
-        if j + 1 >= end:
-            return NEED_MORE, pos, n_out, has_last, last_t, dropped
-        c = buf[j]
-        if nd == 0 or nd > 5 or not (c == 32 or c == 9 or c == 44):
-            return SLOW_LINE, pos, n_out, has_last, last_t, dropped
+            if f == 0:
+                t = v
+            elif f == 1:
+                x = v
+            else:
+                y = v
         # ---- p and the end of line
-        p = buf[j + 1] - 48
-        j += 2
+        p = buf[j] - 48
+        j += 1
         if j >= end:
             return NEED_MORE, pos, n_out, has_last, last_t, dropped
         c = buf[j]
@@ -463,19 +465,14 @@ def parse_text_fast(buf, pos, end, seconds, check_mode, has_last, last_t, width,
             c = buf[j]
         if (p != 0 and p != 1) or c != 10 or x > 65535 or y > 65535:
             return SLOW_LINE, pos, n_out, has_last, last_t, dropped
-        if check_mode != CHECK_NONE and has_last and t < last_t:
-            if check_mode == CHECK_ERROR:
-                return SLOW_LINE, pos, n_out, has_last, last_t, dropped
+        err = _check_event(check_mode, has_last, last_t, width, height, t, x, y)
+        if err == _DROP:
             dropped += 1
             pos = j + 1
             continue
-        if width > 0 and (x >= width or y >= height):
+        if err != 0:  # parse_text raises it, with its message
             return SLOW_LINE, pos, n_out, has_last, last_t, dropped
-        out_t[n_out] = t
-        out_x[n_out] = x
-        out_y[n_out] = y
-        out_p[n_out] = p
-        n_out += 1
+        n_out = _emit(out_t, out_x, out_y, out_p, n_out, t, x, y, p)
         has_last = True
         last_t = t
         pos = j + 1
