@@ -20,6 +20,7 @@ channels. The floor must be positive.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -41,7 +42,7 @@ def _check_number(name: str, value, *, positive: bool) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ConfigError(f"{name} must be a number, got {value!r}")
     value = float(value)
-    if not np.isfinite(value) or value < 0 or (positive and value == 0):
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
         raise ConfigError(f"{name} must be a finite {'positive' if positive else 'non-negative'} "
                           f"number, got {value!r}")
     return value
