@@ -218,113 +218,18 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
 # needed: events nearer the border than the circle's radius never read it). The values go into
 # ``buf`` twice (``buf[j] = buf[j + n]``) so that an arc growing both ways from any start never
 # wraps: its right end walks up from ``start + 1`` and its left end down from ``start + n - 1``.
-
-
-@njit(cache=True, inline="always")
-def _load_circle(sae, k, off, n, buf):
-    """Copy the circle into ``buf[:n]`` and ``buf[n:2n]``; return the index of its newest
-    element, the first one on ties (branch-free running maximum)."""
-    best = sae[k + off[0]]
-    newest = 0
-    buf[0] = best
-    buf[n] = best
-    for j in range(1, n):
-        v = sae[k + off[j]]
-        buf[j] = v
-        buf[j + n] = v
-        newer = v > best
-        newest = j if newer else newest
-        best = v if newer else best
-    return newest
-
-
-# --------------------------------------------------------------------------------------------
-# e-FAST
-# --------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
-def _fast_streak(buf, newest, n, smin, smax):
-    """e-FAST's test on one circle (values in ``buf``, doubled; ``newest`` an index of a maximum):
-    is there an arc of ``smin..smax`` contiguous pixels whose oldest timestamp is strictly newer
-    than every pixel outside it?
-
-    The reference tries every start and length. Such an arc A of length s contains every maximum,
-    and growing an arc from a maximum, always by the newer of its two outer neighbours, builds
-    exactly A after s steps (while G is a strict sub-arc of A, one neighbour is in A, and any
-    element of A is newer than any outside it). So only that greedy arc G_s is tested, for s =
-    smin..smax: it qualifies iff exactly s circle values are >= min(G_s) (``docs/features.md``).
-    The counts grow with s, so a count above ``smax`` ends the search.
-    """
-    right = newest + 1
-    left = newest + n - 1
-    arc_min = buf[newest]
-    for s in range(2, smax + 1):
-        rv = buf[right]
-        lv = buf[left]
-        if rv > lv:
-            arc_min = min(arc_min, rv)
-            right += 1
-        else:
-            arc_min = min(arc_min, lv)
-            left -= 1
-        if s >= smin:
-            count = 0
-            for j in range(n):  # branch-free, vectorised
-                count += buf[j] >= arc_min
-            if count == s:
-                return True
-            if count > smax:
-                return False
-    return False
-
-
-@njit(cache=True)
-def circle_has_streak(vals, smin, smax):
-    """:func:`_fast_streak` on a plain array of circle values (for the tests)."""
-    n = vals.shape[0]
-    buf = np.empty(2 * n, dtype=np.int64)
-    newest = _load_circle(vals, 0, np.arange(n), n, buf)
-    return _fast_streak(buf, newest, n, smin, smax)
-
-
-@njit(cache=True)
-def fast_kernel(t, x, y, p, sae, width, height, border, off_small, off_large, small_min,
-                small_max, large_min, large_max, labels):
-    """e-FAST on one chunk; ``sae`` is the flat (2, height, width) SAE of timestamps; ``off_*``
-    the flat circle offsets (:func:`evslip.features.circles.circle_offsets`). ``labels`` must be
-    zero on entry (only corners are written)."""
-    plane = width * height
-    n_small = off_small.shape[0]
-    n_large = off_large.shape[0]
-    buf = np.empty(2 * max(n_small, n_large), dtype=np.int64)
-    for i in range(t.shape[0]):
-        ex = np.int64(x[i])
-        ey = np.int64(y[i])
-        k = np.int64(p[i]) * plane + ey * width + ex
-        sae[k] = t[i]  # the SAE update precedes the test
-        if ex < border or ex >= width - border or ey < border or ey >= height - border:
-            continue
-        newest = _load_circle(sae, k, off_small, n_small, buf)
-        if not _fast_streak(buf, newest, n_small, small_min, small_max):
-            continue
-        newest = _load_circle(sae, k, off_large, n_large, buf)
-        if _fast_streak(buf, newest, n_large, large_min, large_max):
-            labels[i] = 2
-
-
-# --------------------------------------------------------------------------------------------
-# ARC*
-# --------------------------------------------------------------------------------------------
-# Indices are unsigned here: numba adds a negative-index fix-up (sign test and add) to every
+# Indices are unsigned in both: numba adds a negative-index fix-up (sign test and add) to every
 # access through a signed index, which was a fifth of ARC*'s time. The circle offsets, viewed
 # as uint64, wrap modulo 2**64, so ``k + off[j]`` is still the right (non-negative) index.
 _U1 = np.uint64(1)
-#: Sizes of the two circles, as constants: LLVM then knows every loop's trip count (-5 %).
+#: Sizes of the two circles, as constants in ARC*: LLVM then knows every loop's trip count
+#: (-5 %).
 _N_SMALL = 16
 _N_LARGE = 20
 
 
 @njit(cache=True, inline="always")
-def _load_arc_circle(sae, k, off, n, buf):
+def _load_circle(sae, k, off, n, buf):
     """Copy the circle into ``buf[:n]`` and ``buf[n:2n]`` (``off`` uint64, ``n`` uint64);
     return ``(newest, low)``: the index of its first maximum (uint64) and its minimum value."""
     best = sae[k + off[0]]
@@ -344,6 +249,86 @@ def _load_arc_circle(sae, k, off, n, buf):
     return newest, low
 
 
+# --------------------------------------------------------------------------------------------
+# e-FAST
+# --------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _fast_streak(buf, newest, n, smin, smax):
+    """e-FAST's test on one circle (values in ``buf``, doubled; ``newest`` an index of a maximum):
+    is there an arc of ``smin..smax`` contiguous pixels whose oldest timestamp is strictly newer
+    than every pixel outside it?
+
+    The reference tries every start and length. Such an arc A of length s contains every maximum,
+    and growing an arc from a maximum, always by the newer of its two outer neighbours, builds
+    exactly A after s steps (while G is a strict sub-arc of A, one neighbour is in A, and any
+    element of A is newer than any outside it). So only that greedy arc G_s is tested, for s =
+    smin..smax: it qualifies iff exactly s circle values are >= min(G_s) (``docs/features.md``).
+    The counts grow with s, so a count above ``smax`` ends the search.
+    """
+    right = newest + _U1
+    left = newest + np.uint64(n) - _U1
+    arc_min = buf[newest]
+    for s in range(2, smax + 1):
+        rv = buf[right]
+        lv = buf[left]
+        if rv > lv:
+            arc_min = min(arc_min, rv)
+            right += _U1
+        else:
+            arc_min = min(arc_min, lv)
+            left -= _U1
+        if s >= smin:
+            count = 0
+            for j in range(n):  # branch-free, vectorised
+                count += buf[j] >= arc_min
+            if count == s:
+                return True
+            if count > smax:
+                return False
+    return False
+
+
+@njit(cache=True)
+def circle_has_streak(vals, smin, smax):
+    """:func:`_fast_streak` on a plain array of circle values (for the tests)."""
+    n = vals.shape[0]
+    buf = np.empty(2 * n, dtype=np.int64)
+    newest, _ = _load_circle(vals, np.uint64(0), np.arange(n).astype(np.uint64), np.uint64(n),
+                             buf)
+    return _fast_streak(buf, newest, n, smin, smax)
+
+
+@njit(cache=True)
+def fast_kernel(t, x, y, p, sae, width, height, border, off_small, off_large, small_min,
+                small_max, large_min, large_max, labels):
+    """e-FAST on one chunk; ``sae`` is the flat (2, height, width) SAE of timestamps; ``off_*``
+    the flat circle offsets (:func:`evslip.features.circles.circle_offsets`). ``labels`` must be
+    zero on entry (only corners are written)."""
+    plane = np.uint64(width * height)
+    uw = np.uint64(width)
+    n_small = off_small.shape[0]
+    n_large = off_large.shape[0]
+    us_off = off_small.view(np.uint64)
+    ul_off = off_large.view(np.uint64)
+    buf = np.empty(2 * max(n_small, n_large), dtype=np.int64)
+    for i in range(t.shape[0]):
+        ex = np.int64(x[i])
+        ey = np.int64(y[i])
+        k = np.uint64(p[i]) * plane + np.uint64(y[i]) * uw + np.uint64(x[i])
+        sae[k] = t[i]  # the SAE update precedes the test
+        if ex < border or ex >= width - border or ey < border or ey >= height - border:
+            continue
+        newest, _ = _load_circle(sae, k, us_off, np.uint64(n_small), buf)
+        if not _fast_streak(buf, newest, n_small, small_min, small_max):
+            continue
+        newest, _ = _load_circle(sae, k, ul_off, np.uint64(n_large), buf)
+        if _fast_streak(buf, newest, n_large, large_min, large_max):
+            labels[i] = 2
+
+
+# --------------------------------------------------------------------------------------------
+# ARC*
+# --------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def _arc_valid(buf, newest, low, n, min_thr, max_thr):
     """ARC*'s test on one circle (values in ``buf``, doubled; ``newest`` its first maximum as
@@ -424,7 +409,7 @@ def circle_arc_valid(vals, min_thr, max_thr):
     """:func:`_arc_valid` on a plain array of circle values (for the tests)."""
     n = vals.shape[0]
     buf = np.empty(2 * n, dtype=np.int64)
-    newest, low = _load_arc_circle(vals, np.uint64(0), np.arange(n).astype(np.uint64),
+    newest, low = _load_circle(vals, np.uint64(0), np.arange(n).astype(np.uint64),
                                    np.uint64(n), buf)
     return _arc_valid(buf, newest, low, n, min_thr, max_thr)
 
@@ -460,9 +445,9 @@ def arcstar_kernel(t, x, y, p, sae, sae_latest, width, height, filter_us, border
         sae[k] = et
         if ex < border or ex >= width - border or ey < border or ey >= height - border:
             continue
-        newest, low = _load_arc_circle(sae, k, us_off, n_small, buf)
+        newest, low = _load_circle(sae, k, us_off, n_small, buf)
         if not _arc_valid(buf, newest, low, _N_SMALL, small_min, small_max):
             continue
-        newest, low = _load_arc_circle(sae, k, ul_off, n_large, buf)
+        newest, low = _load_circle(sae, k, ul_off, n_large, buf)
         if _arc_valid(buf, newest, low, _N_LARGE, large_min, large_max):
             labels[i] = 2
