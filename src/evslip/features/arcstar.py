@@ -74,11 +74,10 @@ class ArcStarDetector(FeatureDetector):
     """
 
     name = "arcstar"
+    config_type = ArcStarConfig
 
     def __init__(self, config: ArcStarConfig = ARCSTAR_PRESETS["reference"],
                  geometry: SensorGeometry = DAVIS240C) -> None:
-        if not isinstance(config, ArcStarConfig):
-            raise ConfigError(f"config must be an ArcStarConfig, got {type(config).__name__}")
         super().__init__(config, geometry)
         self._offsets = both_circle_offsets(geometry.width)
 

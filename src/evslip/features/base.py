@@ -48,10 +48,15 @@ class FeatureDetector(ABC):
     has_score: bool = False
     #: Whether the detector can label an event as an edge.
     emits_edges: bool = False
+    #: The parameter dataclass the detector takes (checked by the constructor).
+    config_type: type | None = None
 
     def __init__(self, config: Any, geometry: SensorGeometry) -> None:
         if not isinstance(geometry, SensorGeometry):
             raise ConfigError(f"geometry must be a SensorGeometry, got {type(geometry).__name__}")
+        if self.config_type is not None and not isinstance(config, self.config_type):
+            raise ConfigError(f"config must be {self.config_type.__name__}, got "
+                              f"{type(config).__name__}")
         cls = type(self)
         if cls._run is FeatureDetector._run and cls._bind is FeatureDetector._bind:
             raise TypeError(f"{cls.__name__} implements neither _bind nor _run")

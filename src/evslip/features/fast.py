@@ -80,11 +80,10 @@ class FastDetector(FeatureDetector):
     """
 
     name = "fast"
+    config_type = FastConfig
 
     def __init__(self, config: FastConfig = FAST_PRESETS["rpg"],
                  geometry: SensorGeometry = DAVIS240C) -> None:
-        if not isinstance(config, FastConfig):
-            raise ConfigError(f"config must be a FastConfig, got {type(config).__name__}")
         super().__init__(config, geometry)
         self._offsets = both_circle_offsets(geometry.width)
 

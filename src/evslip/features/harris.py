@@ -149,17 +149,16 @@ class HarrisDetector(FeatureDetector):
     """
 
     name = "harris"
+    config_type = HarrisConfig
     has_score = True
     emits_edges = True
 
     def __init__(self, config: HarrisConfig = HARRIS_PRESETS["paper"],
                  geometry: SensorGeometry = DAVIS240C) -> None:
-        if not isinstance(config, HarrisConfig):
-            raise ConfigError(f"config must be a HarrisConfig, got {type(config).__name__}")
+        super().__init__(config, geometry)
         self._smooth, self._deriv = packed_row_tables(config.patch_size)
         self._gauss = gaussian_weights(config.patch_size - 4, config.gaussian_sigma)
         self.emits_edges = config.edge_threshold is not None
-        super().__init__(config, geometry)
 
     def _new_state(self) -> dict[str, np.ndarray]:
         r = self._config.radius
