@@ -14,10 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evslip.core import DAVIS240C, SensorGeometry
 from evslip.errors import ConfigError
-from evslip.features.base import FeatureDetector
-from evslip.features.circles import NEVER, both_circle_offsets
+from evslip.features.circles import NEVER, CircleDetector
 from evslip.features.fast import _check_arcs
 
 
@@ -63,8 +61,8 @@ ARCSTAR_PRESETS: dict[str, ArcStarConfig] = {"reference": ArcStarConfig()}
 ARCSTAR_PRESETS["paper"] = ARCSTAR_PRESETS["reference"]
 
 
-class ArcStarDetector(FeatureDetector):
-    """ARC*: corners only (labels 0 or 2), no score (NaN).
+class ArcStarDetector(CircleDetector):
+    """ARC* (:class:`ArcStarConfig`): the refractory filter, then the arc test on both circles.
 
     Examples
     --------
@@ -75,11 +73,7 @@ class ArcStarDetector(FeatureDetector):
 
     name = "arcstar"
     config_type = ArcStarConfig
-
-    def __init__(self, config: ArcStarConfig = ARCSTAR_PRESETS["reference"],
-                 geometry: SensorGeometry = DAVIS240C) -> None:
-        super().__init__(config, geometry)
-        self._offsets = both_circle_offsets(geometry.width)
+    default_config = ARCSTAR_PRESETS["reference"]
 
     def _new_state(self) -> dict[str, np.ndarray]:
         shape = (2, *self._geometry.shape)

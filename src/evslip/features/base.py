@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry
+from evslip.core import DAVIS240C, EVENT_DTYPE, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 
 #: Largest chunk whose field copies are kept for the next call (0.8 MiB of buffers).
@@ -50,8 +50,12 @@ class FeatureDetector(ABC):
     emits_edges: bool = False
     #: The parameter dataclass the detector takes (checked by the constructor).
     config_type: type | None = None
+    #: The parameters used when none are given.
+    default_config: Any = None
 
-    def __init__(self, config: Any, geometry: SensorGeometry) -> None:
+    def __init__(self, config: Any = None, geometry: SensorGeometry = DAVIS240C) -> None:
+        if config is None:
+            config = self.default_config
         if not isinstance(geometry, SensorGeometry):
             raise ConfigError(f"geometry must be a SensorGeometry, got {type(geometry).__name__}")
         if self.config_type is not None and not isinstance(config, self.config_type):

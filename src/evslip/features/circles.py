@@ -1,8 +1,12 @@
-"""The Bresenham circles of e-FAST and ARC* and their flat SAE offsets (no numba here)."""
+"""The Bresenham circles of e-FAST and ARC*, their flat SAE offsets and the detectors' common
+base (no numba here)."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from evslip.core import DAVIS240C, SensorGeometry
+from evslip.features.base import FeatureDetector
 
 #: "This pixel never fired": older than every real timestamp or arrival counter.
 NEVER = np.iinfo(np.int64).min
@@ -35,3 +39,12 @@ def circle_offsets(circle: np.ndarray, width: int) -> np.ndarray:
 def both_circle_offsets(width: int) -> tuple[np.ndarray, np.ndarray]:
     """The offsets of the radius-3 and radius-4 circles, the pair e-FAST and ARC* test."""
     return circle_offsets(CIRCLE3, width), circle_offsets(CIRCLE4, width)
+
+
+class CircleDetector(FeatureDetector):
+    """What e-FAST and ARC* share: corners only (labels 0 or 2), no score (NaN), both circles
+    read through flat offsets into an SAE of ``geometry.width`` columns."""
+
+    def __init__(self, config=None, geometry: SensorGeometry = DAVIS240C) -> None:
+        super().__init__(config, geometry)
+        self._offsets = both_circle_offsets(geometry.width)

@@ -13,10 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evslip.core import DAVIS240C, SensorGeometry
 from evslip.errors import ConfigError
-from evslip.features.base import FeatureDetector
-from evslip.features.circles import NEVER, both_circle_offsets
+from evslip.features.circles import NEVER, CircleDetector
 
 
 def _check_arcs(cfg, n_small: int = 16, n_large: int = 20) -> None:
@@ -69,8 +67,8 @@ FAST_PRESETS["reference"] = FAST_PRESETS["rpg"]
 FAST_PRESETS["paper"] = FAST_PRESETS["rpg"]
 
 
-class FastDetector(FeatureDetector):
-    """e-FAST: corners only (labels 0 or 2), no score (NaN).
+class FastDetector(CircleDetector):
+    """e-FAST (:class:`FastConfig`), on the SAE of timestamps per polarity.
 
     Examples
     --------
@@ -81,11 +79,7 @@ class FastDetector(FeatureDetector):
 
     name = "fast"
     config_type = FastConfig
-
-    def __init__(self, config: FastConfig = FAST_PRESETS["rpg"],
-                 geometry: SensorGeometry = DAVIS240C) -> None:
-        super().__init__(config, geometry)
-        self._offsets = both_circle_offsets(geometry.width)
+    default_config = FAST_PRESETS["rpg"]
 
     def _new_state(self) -> dict[str, np.ndarray]:
         return {"sae": np.full((2, *self._geometry.shape), NEVER, dtype=np.int64)}

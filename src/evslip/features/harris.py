@@ -150,12 +150,14 @@ class HarrisDetector(FeatureDetector):
 
     name = "harris"
     config_type = HarrisConfig
+    default_config = HARRIS_PRESETS["paper"]
     has_score = True
     emits_edges = True
 
-    def __init__(self, config: HarrisConfig = HARRIS_PRESETS["paper"],
+    def __init__(self, config: HarrisConfig | None = None,
                  geometry: SensorGeometry = DAVIS240C) -> None:
         super().__init__(config, geometry)
+        config = self._config
         self._smooth, self._deriv = packed_row_tables(config.patch_size)
         self._gauss = gaussian_weights(config.patch_size - 4, config.gaussian_sigma)
         self.emits_edges = config.edge_threshold is not None
