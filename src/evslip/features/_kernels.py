@@ -169,10 +169,11 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
             q0 = np.int64(queue_size - 1)
         fired = 0
         c0 = 0
+        uex = np.uint64(ex)  # unsigned: no negative-index fix-up per read (see ARC*)
         for r in range(side):
-            row = sae[ey + r]
+            row = sae[np.uint64(ey + r)]
             for q in range(side):
-                v = row[ex + q]
+                v = row[uex + np.uint64(q)]
                 f = v >= 0
                 fired += f
                 age = c - v if f else NEVER_AGE
@@ -187,8 +188,8 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
             bits = 0
             for q in range(side):
                 bits |= np.int64(ages[r * side + q] <= age_max) << q
-            ps[r] = packed_smooth[bits]
-            pd[r] = packed_deriv[bits]
+            ps[r] = packed_smooth[np.uint64(bits)]
+            pd[r] = packed_deriv[np.uint64(bits)]
         a = 0.0
         b = 0.0
         d = 0.0
