@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from evslip.core import SensorGeometry, make_events
 from evslip.errors import ConfigError, EventFormatError
 from evslip.features import CORNER, EDGE, FLAT, HARRIS_PRESETS, HarrisConfig, make_detector
-from evslip.features._kernels import NEVER_AGE, _age_threshold
+from evslip.features._kernels import NEVER_AGE, _age_threshold, _age_threshold_from
 
 from .helpers import SEQUENCES, load_sequence, moving_square, random_stream
 from .naive_harris import NaiveHarris
@@ -166,6 +166,20 @@ def test_age_threshold_selects_exactly(ages, data):
     arr = np.array(ages + [int(NEVER_AGE)] * n_never, dtype=np.int64)
     a = _age_threshold(arr, arr.size, need, len(ages), guess)
     assert int(np.sum(arr <= a)) == need
+
+
+def test_age_threshold_from_every_start():
+    # every start probe, so that every distance of its count from need is taken (the exact
+    # age-by-age finish near the answer and the probing far from it)
+    rng = np.random.default_rng(4)
+    ages = rng.choice(10**5, size=60, replace=False)
+    arr = np.concatenate([ages, np.full(21, NEVER_AGE)]).astype(np.int64)
+    starts = np.unique(np.concatenate([ages - 1, ages, ages + 1, [0, 10**6]]))
+    for need in (1, 2, 3, 20, 25, 59, 60):
+        for q in starts[starts >= 0]:
+            a = _age_threshold_from(arr, arr.size, need, 60, np.int64(q),
+                                    int(np.sum(arr <= q)))
+            assert int(np.sum(arr <= a)) == need, (need, q)
 
 
 def test_presets_and_validation():

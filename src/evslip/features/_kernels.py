@@ -67,6 +67,31 @@ def _count_le(ages, n, a):
     return c
 
 
+@njit(cache=True, inline="always")
+def _max_below(ages, n, b):
+    """The largest of ``ages[:n]`` below ``b`` (-1 if none): one branch-free pass."""
+    m = np.int64(-1)
+    for i in range(n):
+        a = ages[i]
+        m = max(m, a if a < b else np.int64(-1))
+    return m
+
+
+@njit(cache=True, inline="always")
+def _min_above(ages, n, b):
+    """The smallest of ``ages[:n]`` above ``b`` (``NEVER_AGE`` if none): one branch-free pass."""
+    m = NEVER_AGE
+    for i in range(n):
+        a = ages[i]
+        m = min(m, a if a > b else NEVER_AGE)
+    return m
+
+
+#: Within this many ages of the answer, :func:`_age_threshold_from` steps to it exactly, one
+#: age per pass (D = 1..3 measured: 2 is best, 1.05-1.2x over probing alone).
+_STEP_WITHIN = 2
+
+
 @njit(cache=True)
 def _age_threshold(ages, n, need, fired, guess):
     """An age ``A`` such that exactly ``need`` of ``ages[:n]`` are ``<= A``.
@@ -86,8 +111,10 @@ def _age_threshold_from(ages, n, need, fired, q, cq):
     (the kernel counts them while it computes the ages, saving one pass).
 
     Search: bracket [lo, hi] with count(<= lo) < need <= count(<= hi), probing alternately by
-    interpolation and by bisection (doubling while there is no upper bound); stop at the first
-    probe counting exactly ``need``. Each probe is one branch-free pass over the window.
+    interpolation and by bisection (doubling while there is no upper bound); each probe is one
+    branch-free pass over the window. Once a probe counts within ``_STEP_WITHIN`` of ``need``
+    the answer is reached exactly by stepping from age to age (one min / max pass each: no
+    division, a known number of passes), instead of more probes.
     """
     if fired == need:
         return NEVER_AGE - 1
@@ -97,6 +124,20 @@ def _age_threshold_from(ages, n, need, fired, q, cq):
     ch = fired
     step = 0
     while cq != need:
+        d = cq - need
+        if 0 < d <= _STEP_WITHIN:
+            # need + d ages are <= q: drop the d largest of them (the first pass lands on
+            # the largest age <= q, each further one on the next smaller age)
+            b = q + 1
+            for _ in range(d + 1):
+                b = _max_below(ages, n, b)
+            return b
+        if -_STEP_WITHIN <= d < 0:
+            # -d more ages are needed: the next -d ages above q (there are: need <= fired)
+            b = q
+            for _ in range(-d):
+                b = _min_above(ages, n, b)
+            return b
         if cq < need:
             lo = q
             cl = cq
