@@ -106,3 +106,16 @@ def test_write_bag_dispatch(tmp_path):
         assert isinstance(stream, EventStream)
         np.testing.assert_array_equal(stream.read_all().events, ev)
         assert stream.metadata["topics"][0]["count"] >= 1
+
+
+@pytest.mark.parametrize("name", ["out.npy", "out.txt", "out.h5", "out.npz"])
+def test_a_folder_in_the_way_of_the_temporary_file_is_reported_and_kept(tmp_path, name):
+    # the writer cannot open ``target.part``: that error is reported, and the folder (not the
+    # writer's) stays
+    ev = make_events([1, 2], [3, 4], [5, 6], [1, 0])
+    target = tmp_path / name
+    (tmp_path / (name + ".part")).mkdir()
+    with pytest.raises(ConfigError, match=f"cannot create {target}"):
+        write_events(target, ev, geometry=DAVIS240C)
+    assert (tmp_path / (name + ".part")).is_dir()
+    assert not target.exists()

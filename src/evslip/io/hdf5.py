@@ -34,6 +34,7 @@ from evslip.errors import ConfigError, EventFormatError
 from evslip.io.numpy_io import _ALIASES, _convert, _reader_options
 from evslip.io.open import (
     OrderGuard,
+    remove_part,
     scan_geometry,
 )
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
@@ -438,8 +439,7 @@ class Hdf5Writer:
         if self._f is not None:
             self._f.close()
             self._f = None
-        if os.path.exists(self._part):
-            os.unlink(self._part)
+        remove_part(self._part)
 
     def __enter__(self) -> Hdf5Writer:
         return self

@@ -33,6 +33,7 @@ from evslip.io.open import (
     check_on_unsorted,
     geometry_from_options,
     open_part,
+    remove_part,
     scan_geometry,
 )
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
@@ -428,8 +429,7 @@ def write_npy(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
             f.write(_npy_header(EVENT_DTYPE, n))
         os.replace(part, target)
     finally:
-        if os.path.exists(part):
-            os.unlink(part)
+        remove_part(part)
 
 
 def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
@@ -446,7 +446,9 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     except OSError as exc:
         raise cannot_create(target, exc) from None
     part = target + ".part"
+    archive = None
     try:
+        archive = open_part(target)  # first: a target that cannot be written fails at once
         files = {r: open(os.path.join(tmpdir, r + ".npy"), "wb") for r in "txyp"}
         n = 0
         try:
@@ -463,7 +465,7 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
             for f in files.values():
                 f.close()
         mode = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
-        with zipfile.ZipFile(part, "w", compression=mode, allowZip64=True) as zf:
+        with archive, zipfile.ZipFile(archive, "w", compression=mode, allowZip64=True) as zf:
             for r in "txyp":
                 zf.write(os.path.join(tmpdir, r + ".npy"), arcname=r + ".npy")
             if geometry is not None:
@@ -472,9 +474,10 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                     zf.writestr(name + ".npy", _small_npy(arr))
         os.replace(part, target)
     finally:
+        if archive is not None:
+            archive.close()
         shutil.rmtree(tmpdir, ignore_errors=True)
-        if os.path.exists(part):
-            os.unlink(part)
+        remove_part(part)
 
 
 def _small_npy(arr: np.ndarray) -> bytes:

@@ -407,6 +407,14 @@ def open_part(target: str) -> BinaryIO:
         raise cannot_create(target, exc) from None
 
 
+def remove_part(part: str) -> None:
+    """Remove a writer's temporary ``.part`` file after a failure (or after the rename, when it
+    is gone already). Only a file: a folder of that name is not ours (opening it failed, and
+    that error is the one to report)."""
+    if os.path.isfile(part) or os.path.islink(part):
+        os.unlink(part)
+
+
 def write_format(path: str | os.PathLike[str], fmt: str | None) -> str:
     """The writer a target path asks for (see :func:`write_events`)."""
     if fmt is not None:

@@ -31,6 +31,7 @@ from evslip.io.open import (
     check_on_unsorted,
     geometry_from_options,
     open_part,
+    remove_part,
     scan_geometry,
     smallest_standard_sensor,
 )
@@ -428,5 +429,4 @@ def write_text(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                 f.write(out[:n].tobytes())
         os.replace(part, target)
     finally:
-        if os.path.exists(part):
-            os.unlink(part)
+        remove_part(part)
