@@ -247,6 +247,14 @@ def measure(args: argparse.Namespace, streams: list[tuple[str, np.ndarray]], exe
     print()
     for (name, preset), s in worst.items():
         verdict = "meets" if s >= GOAL[name] else "MISSES"
+        if name == "arcstar" and cpp_best:
+            # the fixed figure was measured on shapes_rotation only; the same-stream C++
+            # build below is the like-for-like reference on every stream
+            verdict = "below it" if s < GOAL[name] else "meets it"
+            print(f"{name} ({preset}): slowest stream {s:.1f}x the issue's fixed "
+                  f"{REFERENCE_NS[(name, preset)]:.0f} ns (a shapes_rotation figure); {verdict} "
+                  "(judged against the same-stream C++ build, next line)")
+            continue
         print(f"{name} ({preset}): slowest stream {s:.1f}x the reference; {verdict} the "
               f"{GOAL[name]:g}x goal")
     if cpp_best:
@@ -255,8 +263,8 @@ def measure(args: argparse.Namespace, streams: list[tuple[str, np.ndarray]], exe
         slow = min(ratios, key=ratios.get)
         fast = max(ratios, key=ratios.get)
         slower = sum(r < GOAL["arcstar"] for r in ratios.values())
-        verdict = (f"SLOWER than it on {slower} of {len(ratios)} streams" if slower
-                   else "at least as fast as it on every stream")
+        verdict = (f"SLOWER than it on {slower} of {len(ratios)} streams: MISSES the 1x goal"
+                   if slower else "at least as fast as it on every stream: meets the 1x goal")
         print(f"arcstar (reference) vs the same-machine C++ build of the reference algorithm: "
               f"{ratios[slow]:.2f}x ({slow}) to {ratios[fast]:.2f}x ({fast}); {verdict}")
         if "shapes_rotation" in cpp_best:

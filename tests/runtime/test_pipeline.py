@@ -135,3 +135,20 @@ def test_force_only_increases_and_respects_the_cap(synthetic):
     p = run_replay(synthetic, task)
     forces = [c.force_pct for c in p.commands if c.sent]
     assert forces == sorted(forces) and max(forces) == 12.0  # capped, not the controller's
+
+
+def test_a_timed_grasp_leaves_with_the_chunk_that_reaches_its_time(synthetic):
+    # the grasp is due at the end of sampling: it must go out in the result of the feed whose
+    # horizon reaches that time, not one window later (the command's latency would grow by a
+    # window); the windows and decisions stay those of the offline path (tests above)
+    ev = synthetic.events
+    p = Pipeline(SYN_TASK, geometry=synthetic.geometry)
+    t0 = int(ev["t"][0])
+    due = t0 + SYN_TASK.sampling_us
+    before = ev[ev["t"] < due]
+    first = p.feed(before, until_us=due)
+    assert [c.reason for c in first.commands] == ["grasp"]
+    assert [c.stage for c in first.stage_changes][-2:] == [Stage.GRASPING, Stage.MONITORING]
+    assert first.stage_changes[-1].t_us == due and p.stage == Stage.MONITORING
+    rest = p.feed(ev[ev["t"] >= due])
+    assert all(c.reason != "grasp" for c in rest.commands)

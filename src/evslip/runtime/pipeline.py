@@ -611,6 +611,8 @@ class Pipeline:
 
         The fused kernel stops before the first window at or after the next transition
         (``_bound``); the transition is applied there and the kernel goes on (with no events).
+        A transition due at the start of the first window still open is applied at the end of
+        the call (its time is reached: every window before it is closed).
         """
         fd = self.counter
         state = fd.state
@@ -649,6 +651,13 @@ class Pipeline:
                     if self.force_pct is not None:
                         floats[0, b - 1] = self.force_pct
             if not stopped:
+                # Every window before the first open one is closed: a transition due at its
+                # start is applied now, not once that window is complete (a grasp command then
+                # leaves at the end of the chunk that reached its time, not a window later).
+                origin = state[DK.F_ORIGIN]
+                if origin != _NONE and self._bound <= origin + state[DK.F_FIRST] * w:
+                    self._apply_due(int(origin + state[DK.F_FIRST] * w), changes, thresholds,
+                                    commands, episodes)
                 break
             t, lab, p, has, horizon = _NO_T, _NO_I8, _NO_I8, False, _NONE
             ws = int(state[DK.F_ORIGIN] + state[DK.F_FIRST] * w)
