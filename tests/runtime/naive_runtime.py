@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 
-def naive_check_chunk(t, x, y, p, floor, width, height):
+def naive_check_chunk(events, floor, width, height):
     newest = floor
-    for i in range(len(t)):
-        if t[i] < newest:
-            return i, 1
-        if x[i] >= width or y[i] >= height:
-            return i, 2
-        if p[i] not in (0, 1):
-            return i, 3
-        newest = t[i]
-    return -1, 0
+    for i, (t, x, y, p) in enumerate(events.tolist()):
+        if t < newest:
+            return i, 1, newest
+        if x >= width or y >= height:
+            return i, 2, newest
+        if p not in (0, 1):
+            return i, 3, newest
+        newest = t
+    return -1, 0, newest
 
 
 def naive_accept_mask(t, x, y, p, floor, width, height):

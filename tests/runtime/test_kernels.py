@@ -27,9 +27,10 @@ def chunks(draw):
 @given(chunks())
 def test_kernels_match_naive(case):
     ev, floor = case
+    assert tuple(K.check_chunk(ev, floor, 10, 10)) == naive_check_chunk(ev, floor, 10, 10)
+    assert tuple(K.check_chunk(ev[::2], floor, 10, 10)) == naive_check_chunk(ev[::2], floor, 10,
+                                                                             10)
     args = (ev["t"], ev["x"], ev["y"], ev["p"], floor, 10, 10)
-    assert tuple(K.check_chunk(*args)) == naive_check_chunk(*[a.tolist() if hasattr(a, "tolist")
-                                                              else a for a in args])
     keep = np.empty(ev.size, dtype=np.bool_)
     last = K.accept_mask(*args, keep)
     want_keep, want_last = naive_accept_mask(*[a.tolist() if hasattr(a, "tolist") else a
@@ -41,8 +42,10 @@ def test_kernels_match_naive(case):
 def test_check_chunk_names_the_first_problem():
     ev = np.zeros(4, dtype=EVENT_DTYPE)
     ev["t"] = [5, 6, 4, 7]
-    assert tuple(K.check_chunk(ev["t"], ev["x"], ev["y"], ev["p"], 0, 10, 10)) == (2, K.BACKWARDS)
+    assert tuple(K.check_chunk(ev, 0, 10, 10)) == (2, K.BACKWARDS, 6)
     ev["t"] = [5, 6, 7, 8]
     ev["x"][1] = 10
-    assert tuple(K.check_chunk(ev["t"], ev["x"], ev["y"], ev["p"], 0, 10, 10)) == (1, K.OUTSIDE)
-    assert tuple(K.check_chunk(ev["t"], ev["x"], ev["y"], ev["p"], 6, 11, 10)) == (0, K.BACKWARDS)
+    assert tuple(K.check_chunk(ev, 0, 10, 10)) == (1, K.OUTSIDE, 5)
+    assert tuple(K.check_chunk(ev, 6, 11, 10)) == (0, K.BACKWARDS, 6)
+    assert tuple(K.check_chunk(ev, 0, 11, 10)) == (-1, K.OK, 8)
+    assert tuple(K.check_chunk(ev[:0], 3, 11, 10)) == (-1, K.OK, 3)

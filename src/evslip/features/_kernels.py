@@ -21,34 +21,41 @@ from evslip.features.harris import FIELD_BIAS, GUESS_CELL_SHIFT
 # --------------------------------------------------------------------------------------------
 # input checking (cheap enough to run on every chunk)
 # --------------------------------------------------------------------------------------------
-@njit(cache=True)
-def split_checked(events, width, height, t_prev, t, x, y, p):
-    """Copy the fields of the structured ``events`` into the contiguous ``t, x, y, p`` (one pass
-    instead of four strided copies) and check them on the way.
-
-    Returns ``(index, reason)`` of the first event out of the sensor (reason 1), with a bad
-    polarity (2) or older than its predecessor (3; ``t_prev`` is the last timestamp of the
-    previous chunk), ``(-1, 0)`` if all are valid. On an invalid event the copy stops there and
-    no state has been touched."""
+@njit(cache=True, inline="always")
+def _first_invalid(events, width, height, t_prev):
+    """``(index, reason, last)``: the first event of the record array ``events`` out of the
+    sensor (reason 1), with a polarity other than 0/1 (2) or older than its predecessor (3;
+    ``t_prev`` is the last time of the previous chunk); ``(-1, 0, last)`` if all are valid, with
+    ``last`` the newest time. Every kernel runs it before touching any state, so a chunk with
+    an invalid event changes nothing."""
     last = t_prev
     for i in range(events.shape[0]):
         e = events[i]
-        ti = e.t
-        xi = e.x
-        yi = e.y
-        pi = e.p
-        if xi >= width or yi >= height:
-            return i, 1
-        if pi != 0 and pi != 1:
-            return i, 2
-        if ti < last:
-            return i, 3
-        last = ti
-        t[i] = ti
-        x[i] = xi
-        y[i] = yi
-        p[i] = pi
-    return -1, 0
+        if e.x >= width or e.y >= height:
+            return i, 1, last
+        if e.p != 0 and e.p != 1:
+            return i, 2, last
+        if e.t < last:
+            return i, 3, last
+        last = e.t
+    return -1, 0, last
+
+
+@njit(cache=True)
+def split_checked(events, width, height, t_prev, t, x, y, p):
+    """:func:`_first_invalid`, then the fields of the record array ``events`` copied into the
+    contiguous ``t, x, y, p`` (for detectors written as plain ``_run`` methods). Returns the
+    same triple; on an invalid event nothing is copied."""
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last
+    for i in range(events.shape[0]):
+        e = events[i]
+        t[i] = e.t
+        x[i] = e.x
+        y[i] = e.y
+        p[i] = e.p
+    return bad, reason, last
 
 
 # --------------------------------------------------------------------------------------------
@@ -160,10 +167,11 @@ def _age_threshold_from(ages, n, need, fired, q, cq):
 
 
 @njit(cache=True)
-def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, height,
+def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
                   edge_threshold, has_edge, labels, scores):
-    """e-Harris on one chunk.
+    """e-Harris on one chunk (a record array of ``EVENT_DTYPE``), after checking it
+    (:func:`_first_invalid`, whose triple it returns; ``t_prev``: the previous chunk's last time).
 
     ``arrival[p]`` is the polarity's SAE of arrival counters (``counter[p]`` is the next one),
     padded by ``radius`` on every side (the padding never fires); ``guess[p, cy, cx]`` is the
@@ -187,10 +195,14 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
     for v in range(nout):
         offset |= np.int64(FIELD_BIAS) << (8 * v)
     scale = 1.0 / (12.0 ** 4)
-    for i in range(x.shape[0]):
-        ex = np.int64(x[i])
-        ey = np.int64(y[i])
-        pol = np.int64(p[i])
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last
+    for i in range(events.shape[0]):
+        e = events[i]
+        ex = np.int64(e.x)
+        ey = np.int64(e.y)
+        pol = np.int64(e.p)
         sae = arrival[pol]
         c = counter[pol]
         counter[pol] = c + 1
@@ -250,6 +262,7 @@ def harris_kernel(x, y, p, arrival, counter, guess, queue_size, radius, width, h
             labels[i] = 2
         elif has_edge and score < edge_threshold:
             labels[i] = 1
+    return bad, reason, last
 
 
 # --------------------------------------------------------------------------------------------
@@ -341,11 +354,12 @@ def circle_has_streak(vals, smin, smax):
 
 
 @njit(cache=True)
-def fast_kernel(t, x, y, p, sae, width, height, border, off_small, off_large, small_min,
+def fast_kernel(events, t_prev, sae, width, height, border, off_small, off_large, small_min,
                 small_max, large_min, large_max, labels):
-    """e-FAST on one chunk; ``sae`` is the flat (2, height, width) SAE of timestamps; ``off_*``
-    the flat circle offsets (:func:`evslip.features.circles.circle_offsets`). ``labels`` must be
-    zero on entry (only corners are written)."""
+    """e-FAST on one chunk (checked first, as :func:`harris_kernel`); ``sae`` is the flat
+    (2, height, width) SAE of timestamps; ``off_*`` the flat circle offsets
+    (:func:`evslip.features.circles.circle_offsets`). ``labels`` must be zero on entry (only
+    corners are written)."""
     plane = np.uint64(width * height)
     uw = np.uint64(width)
     n_small = off_small.shape[0]
@@ -353,11 +367,15 @@ def fast_kernel(t, x, y, p, sae, width, height, border, off_small, off_large, sm
     us_off = off_small.view(np.uint64)
     ul_off = off_large.view(np.uint64)
     buf = np.empty(2 * max(n_small, n_large), dtype=np.int64)
-    for i in range(t.shape[0]):
-        ex = np.int64(x[i])
-        ey = np.int64(y[i])
-        k = np.uint64(p[i]) * plane + np.uint64(y[i]) * uw + np.uint64(x[i])
-        sae[k] = t[i]  # the SAE update precedes the test
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last
+    for i in range(events.shape[0]):
+        e = events[i]
+        ex = np.int64(e.x)
+        ey = np.int64(e.y)
+        k = np.uint64(e.p) * plane + np.uint64(e.y) * uw + np.uint64(e.x)
+        sae[k] = e.t  # the SAE update precedes the test
         if ex < border or ex >= width - border or ey < border or ey >= height - border:
             continue
         newest, _ = _load_circle(sae, k, us_off, np.uint64(n_small), buf)
@@ -366,6 +384,7 @@ def fast_kernel(t, x, y, p, sae, width, height, border, off_small, off_large, sm
         newest, _ = _load_circle(sae, k, ul_off, np.uint64(n_large), buf)
         if _fast_streak(buf, newest, n_large, large_min, large_max):
             labels[i] = 2
+    return bad, reason, last
 
 
 # --------------------------------------------------------------------------------------------
@@ -457,9 +476,9 @@ def circle_arc_valid(vals, min_thr, max_thr):
 
 
 @njit(cache=True)
-def arcstar_kernel(t, x, y, p, sae, sae_latest, width, height, filter_us, border, off_small,
-                   off_large, small_min, small_max, large_min, large_max, labels):
-    """ARC* on one chunk. ``sae_latest`` (flat (2, height, width)) is the newest timestamp of
+def arcstar_kernel(events, t_prev, sae, sae_latest, width, height, filter_us, border,
+                   off_small, off_large, small_min, small_max, large_min, large_max, labels):
+    """ARC* on one chunk (checked first, as :func:`harris_kernel`). ``sae_latest`` (flat (2, height, width)) is the newest timestamp of
     every event, filtered or not, ``sae`` the newest of the events that passed the filter.
     ``off_small`` / ``off_large`` must be the offsets of ``CIRCLE3`` / ``CIRCLE4`` (their sizes
     are compiled in). ``labels`` must be zero on entry (only corners are written)."""
@@ -470,12 +489,16 @@ def arcstar_kernel(t, x, y, p, sae, sae_latest, width, height, filter_us, border
     us_off = off_small.view(np.uint64)
     ul_off = off_large.view(np.uint64)
     buf = np.empty(2 * max(_N_SMALL, _N_LARGE), dtype=np.int64)
-    for i in range(t.shape[0]):
-        ex = np.int64(x[i])
-        ey = np.int64(y[i])
-        pol = np.uint64(p[i])
-        et = t[i]
-        pixel = np.uint64(y[i]) * uw + np.uint64(x[i])
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last
+    for i in range(events.shape[0]):
+        e = events[i]
+        ex = np.int64(e.x)
+        ey = np.int64(e.y)
+        pol = np.uint64(e.p)
+        et = e.t
+        pixel = np.uint64(e.y) * uw + np.uint64(e.x)
         k = pol * plane + pixel
         t_last = sae_latest[k]
         t_last_inv = sae_latest[(_U1 - pol) * plane + pixel]
@@ -493,3 +516,4 @@ def arcstar_kernel(t, x, y, p, sae, sae_latest, width, height, filter_us, border
         newest, low = _load_circle(sae, k, ul_off, n_large, buf)
         if _arc_valid(buf, newest, low, _N_LARGE, large_min, large_max):
             labels[i] = 2
+    return bad, reason, last

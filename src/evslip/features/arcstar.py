@@ -89,7 +89,7 @@ class ArcStarDetector(CircleDetector):
                 g.height, np.int64(c.filter_us), c.border_px, *self._offsets, c.small_arc_min,
                 c.small_arc_max, c.large_arc_min, c.large_arc_max)
 
-        def run(t, x, y, p, labels, scores):
-            arcstar_kernel(t, x, y, p, *args, labels)
+        def run(events, t_prev, labels, scores):
+            return arcstar_kernel(events, t_prev, *args, labels)
 
         return run

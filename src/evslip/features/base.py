@@ -11,9 +11,6 @@ import numpy as np
 from evslip.core import DAVIS240C, EVENT_DTYPE, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 
-#: Largest chunk whose field copies are kept for the next call (0.8 MiB of buffers).
-_KEEP_EVENTS = 1 << 16
-
 
 def _split_checked(*args):
     # numba is imported with the first chunk, not with the package (cold start)
@@ -22,11 +19,6 @@ def _split_checked(*args):
 
     _split_checked = split_checked
     return split_checked(*args)
-
-
-def _new_fields(n: int) -> tuple[np.ndarray, ...]:
-    return (np.empty(n, np.int64), np.empty(n, np.uint16), np.empty(n, np.uint16),
-            np.empty(n, np.int8))
 
 
 _REASONS = {1: "is outside the {geometry} sensor", 2: "has a polarity other than 0/1",
@@ -66,7 +58,6 @@ class FeatureDetector(ABC):
             raise TypeError(f"{cls.__name__} implements neither _bind nor _run")
         self._config = config
         self._geometry = geometry
-        self._buffers: tuple[np.ndarray, ...] | None = None
         self.reset()
 
     @property
@@ -127,57 +118,60 @@ class FeatureDetector(ABC):
             return labels, scores
         if not events.flags.c_contiguous:
             events = np.ascontiguousarray(events)
-        t, x, y, p = self._field_buffers(n)
         if self._bound is None or self._bound_to is not self.state:
             # a subclass's own _run wins over an inherited _bind
-            self._bound = (self._run if type(self)._run is not FeatureDetector._run
+            self._bound = (self._run_checked if type(self)._run is not FeatureDetector._run
                            else self._bind())
             self._bound_to = self.state
-        bad, reason = _split_checked(events, self._geometry.width, self._geometry.height,
-                                    self._t_last, t, x, y, p)
+        bad, reason, last = self._bound(events, self._t_last, labels, scores)
         if bad >= 0:
             e = events[bad]
             what = _REASONS[reason].format(geometry=self._geometry)
             raise EventFormatError(
                 f"event {bad} of the chunk (t={int(e['t'])} us, x={int(e['x'])}, y={int(e['y'])}, "
                 f"p={int(e['p'])}) {what}")
-        self._bound(t, x, y, p, labels, scores)
-        self._t_last = int(t[n - 1])
+        self._t_last = last
         self.events_seen += n
         return labels, scores
 
     def __getstate__(self) -> dict[str, Any]:
         # copies and pickles get their own kernel call (the bound one holds this object's
-        # arrays) and no scratch buffers
+        # arrays)
         state = self.__dict__.copy()
-        state.update(_bound=None, _bound_to=None, _buffers=None)
+        state.update(_bound=None, _bound_to=None)
         return state
 
-    def _field_buffers(self, n: int) -> tuple[np.ndarray, ...]:
-        """Contiguous ``t, x, y, p`` arrays of length ``n`` for the kernels. Kept between calls
-        up to ``_KEEP_EVENTS`` (a live camera's small chunks then allocate nothing); larger
-        chunks get fresh arrays, so a detector never holds on to a whole file's worth."""
-        if n > _KEEP_EVENTS:
-            return _new_fields(n)
-        b = self._buffers
-        if b is None or b[0].shape[0] < n:
-            b = self._buffers = _new_fields(max(n, 4096))
-        return b[0][:n], b[1][:n], b[2][:n], b[3][:n]
+    def _run_checked(self, events, t_prev, labels, scores):
+        """The :meth:`_bind` contract for a detector written as :meth:`_run`: check and copy the
+        fields (one numba pass), then ``_run`` on them."""
+        n = events.shape[0]
+        t, x, y, p = (np.empty(n, np.int64), np.empty(n, np.uint16), np.empty(n, np.uint16),
+                      np.empty(n, np.int8))
+        bad, reason, last = _split_checked(events, self._geometry.width, self._geometry.height,
+                                           t_prev, t, x, y, p)
+        if bad < 0:
+            self._run(t, x, y, p, labels, scores)
+        return bad, reason, last
 
     @abstractmethod
     def _new_state(self) -> dict[str, np.ndarray]:
         """Arrays of a detector that has seen no event."""
 
-    def _bind(self) -> Callable[..., None]:
-        """The kernel call of this state: a callable ``run(t, x, y, p, labels, scores)``.
+    def _bind(self) -> Callable[..., tuple[int, int, int]]:
+        """The kernel call of this state: ``run(events, t_prev, labels, scores) -> (bad,
+        reason, last)``.
 
-        Built on the first chunk after each reset or replacement of :attr:`state` (numba is
-        imported then, not with the package: cold start), with the state arrays and parameters
-        bound, so that a small chunk costs one kernel dispatch and no attribute look-ups. The
-        arrays of :attr:`state` are updated in place; replacing one of them (rather than the
-        whole dict, or calling :meth:`reset`) is not seen by the bound call. The default calls
-        :meth:`_run`; a subclass's own :meth:`_run` is used even when a base class binds."""
-        return self._run
+        ``events`` is the chunk (contiguous, ``EVENT_DTYPE``), ``t_prev`` the last time of the
+        previous chunk. The call checks every event first (``_kernels._first_invalid``: returns
+        the first invalid one's index and reason, having changed nothing) and then labels the
+        chunk; ``last`` is its newest time. One numba call per chunk: a live camera's small
+        chunks pay one dispatch and no field copies. Built on the first chunk after each reset
+        or replacement of :attr:`state` (numba is imported then, not with the package: cold
+        start), with the state arrays and parameters bound. The arrays of :attr:`state` are
+        updated in place; replacing one of them (rather than the whole dict, or calling
+        :meth:`reset`) is not seen by the bound call. A subclass's own :meth:`_run` is used
+        even when a base class binds."""
+        return self._run_checked
 
     def _run(self, t, x, y, p, labels, scores) -> None:
         """Run the kernel on validated, contiguous field arrays; fill labels (zero on entry)

@@ -92,7 +92,7 @@ class FastDetector(CircleDetector):
         args = (self.state["sae"].reshape(-1), g.width, g.height, c.border_px, *self._offsets,
                 c.small_arc_min, c.small_arc_max, c.large_arc_min, c.large_arc_max)
 
-        def run(t, x, y, p, labels, scores):
-            fast_kernel(t, x, y, p, *args, labels)
+        def run(events, t_prev, labels, scores):
+            return fast_kernel(events, t_prev, *args, labels)
 
         return run

@@ -185,7 +185,7 @@ class HarrisDetector(FeatureDetector):
                 self._gauss, float(cfg.harris_k), float(cfg.corner_threshold),
                 float(cfg.edge_threshold) if has_edge else 0.0, has_edge)
 
-        def run(t, x, y, p, labels, scores):
-            harris_kernel(x, y, p, *args, labels, scores)
+        def run(events, t_prev, labels, scores):
+            return harris_kernel(events, t_prev, *args, labels, scores)
 
         return run

@@ -9,24 +9,27 @@ OK, BACKWARDS, OUTSIDE, BAD_POLARITY = 0, 1, 2, 3
 
 
 @njit(cache=True)
-def check_chunk(t, x, y, p, floor, width, height):  # pragma: no cover - compiled
-    """First event of a chunk that breaks the runtime's acceptance rules, in one pass.
+def check_chunk(events, floor, width, height):  # pragma: no cover - compiled
+    """First event of a chunk (a record array of ``EVENT_DTYPE``, read in place: no field
+    views) that breaks the runtime's acceptance rules, in one pass.
 
     An event is accepted when ``t`` is not before ``floor`` nor before the events accepted before
-    it, ``x < width``, ``y < height`` and ``p`` is 0 or 1. Returns ``(index, reason)`` of the
-    first rejected event, or ``(-1, OK)``.
+    it, ``x < width``, ``y < height`` and ``p`` is 0 or 1. Returns ``(index, reason, newest)``
+    of the first rejected event, or ``(-1, OK, newest)`` with ``newest`` the newest time accepted
+    (``floor`` for an empty chunk).
     """
     last = floor
-    for i in range(t.shape[0]):
-        ti = t[i]
+    for i in range(events.shape[0]):
+        e = events[i]
+        ti = e.t
         if ti < last:
-            return i, BACKWARDS
-        if x[i] >= width or y[i] >= height:
-            return i, OUTSIDE
-        if p[i] != 0 and p[i] != 1:
-            return i, BAD_POLARITY
+            return i, BACKWARDS, last
+        if e.x >= width or e.y >= height:
+            return i, OUTSIDE, last
+        if e.p != 0 and e.p != 1:
+            return i, BAD_POLARITY, last
         last = ti
-    return -1, OK
+    return -1, OK, last
 
 
 @njit(cache=True)

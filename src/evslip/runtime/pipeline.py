@@ -320,8 +320,8 @@ class Pipeline:
         ev["x"] = rng.integers(0, self.geometry.width, n)
         ev["y"] = rng.integers(0, self.geometry.height, n)
         ev["p"] = rng.integers(0, 2, n)
-        K.check_chunk(ev["t"], ev["x"], ev["y"], ev["p"], _MIN, self.geometry.width,
-                      self.geometry.height)
+        K.check_chunk(ev, _MIN, self.geometry.width, self.geometry.height)
+        K.check_chunk(ev[::2], _MIN, self.geometry.width, self.geometry.height)
         K.accept_mask(ev["t"], ev["x"], ev["y"], ev["p"], _MIN, self.geometry.width,
                       self.geometry.height, np.empty(n, dtype=np.bool_))
         labels = None
@@ -488,12 +488,12 @@ class Pipeline:
         if origin != _NONE and origin > floor:
             floor = origin
             before = int(np.count_nonzero(events["t"] < origin))
-        t, x, y, p = events["t"], events["x"], events["y"], events["p"]
         w, h = self.geometry.width, self.geometry.height
-        bad, _ = K.check_chunk(t, x, y, p, floor, w, h)
+        bad, _, newest = K.check_chunk(events, floor, w, h)
         if bad < 0:
-            self._t_max = int(t[-1])
+            self._t_max = newest
             return events
+        t, x, y, p = events["t"], events["x"], events["y"], events["p"]
         keep = np.empty(events.size, dtype=np.bool_)
         last = K.accept_mask(t, x, y, p, floor, w, h, keep)
         inside = (x < w) & (y < h) & ((p == 0) | (p == 1))
@@ -635,7 +635,11 @@ class Pipeline:
                     self._floats = np.empty((3, self._out.shape[1]))
             out, floats = self._out, self._floats
             if b > a:
-                floats[0, a:b] = _NAN if self.force_pct is None else self.force_pct
+                force = _NAN if self.force_pct is None else self.force_pct
+                if b - a == 1:  # (a scalar store is ~8x cheaper than a 1-element slice fill)
+                    floats[0, a] = force
+                else:
+                    floats[0, a:b] = force
                 if action == JUDGE:
                     if state[DK.F_N_EP]:
                         episodes.extend(fd.ended())
@@ -699,13 +703,14 @@ class Pipeline:
     def _account(self, a: int, b: int, proc_us: float, done_ns: int) -> None:
         """Processing time and latency of windows ``a:b`` of the block, to the recorder."""
         floats, w, clock = self._floats, self.task.window_us, self.clock
-        floats[1, a:b] = proc_us
         if b - a == 1:
+            floats[1, a] = proc_us
             lat = (_NAN if clock is None else
                    (done_ns - clock(int(self._out[DK.O_START, a]) + w)) / 1e3)
             floats[2, a] = lat
             self.latency.record_window(proc_us, lat)
             return
+        floats[1, a:b] = proc_us
         if clock is None:
             floats[2, a:b] = _NAN
         else:
