@@ -143,3 +143,16 @@ def test_factory():
         make_detector("harris", window=3)
     with pytest.raises(ConfigError):
         make_detector("fast", geometry=(240, 180))
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_strided_and_read_only_chunks_label_like_plain_ones(name):
+    events = np.repeat(STREAM[:1200], 2)  # every event twice: [::2] is the stream again
+    want = make_detector(name, geometry=GEOMETRY).process(STREAM[:1200])
+    strided = make_detector(name, geometry=GEOMETRY).process(events[::2])
+    frozen = STREAM[:1200].copy()
+    frozen.flags.writeable = False
+    read_only = make_detector(name, geometry=GEOMETRY).process(frozen)
+    for got in (strided, read_only):
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])

@@ -119,3 +119,15 @@ def test_a_folder_in_the_way_of_the_temporary_file_is_reported_and_kept(tmp_path
         write_events(target, ev, geometry=DAVIS240C)
     assert (tmp_path / (name + ".part")).is_dir()
     assert not target.exists()
+
+
+@pytest.mark.parametrize("name", ["out.npy", "out.txt", "out.npz"])
+def test_a_symlink_in_the_way_of_the_temporary_file_is_not_followed_nor_removed(tmp_path, name):
+    ev = make_events([1, 2], [3, 4], [5, 6], [1, 0])
+    victim = tmp_path / "victim.bin"
+    victim.write_bytes(b"keep me")
+    link = tmp_path / (name + ".part")
+    link.symlink_to(victim)
+    with pytest.raises(ConfigError, match=f"cannot create {tmp_path / name}"):
+        write_events(tmp_path / name, ev, geometry=DAVIS240C)
+    assert link.is_symlink() and victim.read_bytes() == b"keep me"

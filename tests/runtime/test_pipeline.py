@@ -152,3 +152,20 @@ def test_a_timed_grasp_leaves_with_the_chunk_that_reaches_its_time(synthetic):
     assert first.stage_changes[-1].t_us == due and p.stage == Stage.MONITORING
     rest = p.feed(ev[ev["t"] >= due])
     assert all(c.reason != "grasp" for c in rest.commands)
+
+
+def test_a_start_ahead_of_the_stream_is_not_applied_early():
+    # the origin comes from start_us, which the stream has not reached: nothing starts, and
+    # the end of the stream ends an IDLE task
+    import numpy as np
+
+    from evslip.core import DAVIS240C, EVENT_DTYPE
+
+    task = TaskScript(approach="baseline", start_us=1_000_000, sampling_us=20_000, grasp_us=0)
+    p = Pipeline(task, geometry=DAVIS240C)
+    ev = np.zeros(3, EVENT_DTYPE)
+    ev["t"] = [10, 20, 30]
+    first = p.feed(ev)
+    assert first.stage_changes == [] and p.stage == Stage.IDLE
+    last = p.finish()
+    assert [(c.previous, c.stage) for c in last.stage_changes] == [(Stage.IDLE, Stage.DONE)]

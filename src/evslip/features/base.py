@@ -116,8 +116,10 @@ class FeatureDetector(ABC):
             scores.fill(np.nan)
         if n == 0:
             return labels, scores
-        if not events.flags.c_contiguous:
-            events = np.ascontiguousarray(events)
+        if not (events.flags.c_contiguous and events.flags.writeable):
+            # one array type for the kernels: a strided or read-only one (np.frombuffer, a
+            # memory map) would be compiled apart, a few seconds each on a fresh install
+            events = np.array(events, order="C")
         if self._bound is None or self._bound_to is not self.state:
             # a subclass's own _run wins over an inherited _bind
             self._bound = (self._run_checked if type(self)._run is not FeatureDetector._run

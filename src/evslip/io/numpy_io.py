@@ -418,9 +418,10 @@ def write_npy(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     """
     target = os.fspath(path)
     part = target + ".part"
+    f = open_part(target)  # (before the try: a .part it could not open is not ours to remove)
     try:
         n = 0
-        with open_part(target) as f:
+        with f:
             f.write(_npy_header(EVENT_DTYPE, 0))
             for chunk in chunks:
                 f.write(np.ascontiguousarray(chunk, dtype=EVENT_DTYPE).tobytes())
@@ -446,9 +447,13 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     except OSError as exc:
         raise cannot_create(target, exc) from None
     part = target + ".part"
-    archive = None
     try:
-        archive = open_part(target)  # first: a target that cannot be written fails at once
+        # first: a target that cannot be written fails at once
+        archive = open_part(target)
+    except ConfigError:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+        raise
+    try:
         files = {r: open(os.path.join(tmpdir, r + ".npy"), "wb") for r in "txyp"}
         n = 0
         try:
@@ -474,8 +479,7 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                     zf.writestr(name + ".npy", _small_npy(arr))
         os.replace(part, target)
     finally:
-        if archive is not None:
-            archive.close()
+        archive.close()
         shutil.rmtree(tmpdir, ignore_errors=True)
         remove_part(part)
 

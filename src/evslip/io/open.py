@@ -400,18 +400,21 @@ def cannot_create(target: str, exc: OSError) -> ConfigError:
 
 def open_part(target: str) -> BinaryIO:
     """Open ``target + ".part"`` for writing: the file a writer renames to ``target`` once
-    complete, so that a failed write never leaves a truncated ``target``."""
+    complete, so that a failed write never leaves a truncated ``target``. A symbolic link of
+    that name is not followed (the write would land in whatever it points to): it is an error,
+    as a folder is. Only after this returned is the ``.part`` the writer's to remove."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0)
     try:
-        return open(target + ".part", "wb")
+        fd = os.open(target + ".part", flags, 0o666)
     except OSError as exc:
         raise cannot_create(target, exc) from None
+    return os.fdopen(fd, "wb")
 
 
 def remove_part(part: str) -> None:
-    """Remove a writer's temporary ``.part`` file after a failure (or after the rename, when it
-    is gone already). Only a file: a folder of that name is not ours (opening it failed, and
-    that error is the one to report)."""
-    if os.path.isfile(part) or os.path.islink(part):
+    """Remove a writer's own temporary ``.part`` file (opened by :func:`open_part`) after a
+    failure; nothing once it was renamed."""
+    if os.path.isfile(part) and not os.path.islink(part):
         os.unlink(part)
 
 

@@ -411,8 +411,9 @@ def write_text(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
         raise ConfigError(f"sep={sep!r} must be a space, ',', tab or ';'")
     target = os.fspath(path)
     part = target + ".part"
+    f = open_part(target)  # (before the try: a .part it could not open is not ours to remove)
     try:
-        with open_part(target) as f:
+        with f:
             if header:
                 size = "" if geometry is None else f" width={geometry.width} height={geometry.height}"
                 f.write(f"# {_EVSLIP_TAG.decode()} columns=t,x,y,p time_unit={time_unit}"

@@ -320,8 +320,10 @@ class Pipeline:
         ev["x"] = rng.integers(0, self.geometry.width, n)
         ev["y"] = rng.integers(0, self.geometry.height, n)
         ev["p"] = rng.integers(0, 2, n)
-        K.check_chunk(ev, _MIN, self.geometry.width, self.geometry.height)
-        K.check_chunk(ev[::2], _MIN, self.geometry.width, self.geometry.height)
+        read_only = ev.copy()
+        read_only.flags.writeable = False  # (e.g. np.frombuffer chunks: compiled apart)
+        for chunk in (ev, ev[::2], read_only):
+            K.check_chunk(chunk, _MIN, self.geometry.width, self.geometry.height)
         K.accept_mask(ev["t"], ev["x"], ev["y"], ev["p"], _MIN, self.geometry.width,
                       self.geometry.height, np.empty(n, dtype=np.bool_))
         labels = None
@@ -658,10 +660,12 @@ class Pipeline:
                 # Every window before the first open one is closed: a transition due at its
                 # start is applied now, not once that window is complete (a grasp command then
                 # leaves at the end of the chunk that reached its time, not a window later).
-                origin = state[DK.F_ORIGIN]
-                if origin != _NONE and self._bound <= origin + state[DK.F_FIRST] * w:
-                    self._apply_due(int(origin + state[DK.F_FIRST] * w), changes, thresholds,
-                                    commands, episodes)
+                # (The horizon is checked too: a task's start_us can put the origin ahead of
+                # the stream.)
+                origin, hz = state[DK.F_ORIGIN], state[DK.F_HORIZON]
+                ws = origin + state[DK.F_FIRST] * w
+                if origin != _NONE and hz != _NONE and hz >= ws and self._bound <= ws:
+                    self._apply_due(int(ws), changes, thresholds, commands, episodes)
                 break
             t, lab, p, has, horizon = _NO_T, _NO_I8, _NO_I8, False, _NONE
             ws = int(state[DK.F_ORIGIN] + state[DK.F_FIRST] * w)
