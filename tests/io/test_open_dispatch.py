@@ -121,7 +121,7 @@ def test_a_folder_in_the_way_of_the_temporary_file_is_reported_and_kept(tmp_path
     assert not target.exists()
 
 
-@pytest.mark.parametrize("name", ["out.npy", "out.txt", "out.npz"])
+@pytest.mark.parametrize("name", ["out.npy", "out.txt", "out.npz", "out.h5"])
 def test_a_symlink_in_the_way_of_the_temporary_file_is_not_followed_nor_removed(tmp_path, name):
     ev = make_events([1, 2], [3, 4], [5, 6], [1, 0])
     victim = tmp_path / "victim.bin"

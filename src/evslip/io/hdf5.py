@@ -370,6 +370,8 @@ class Hdf5Writer:
         self._part = self.path + ".part"
         self.geometry = geometry
         self.step = int(index_step_us)
+        if os.path.islink(self._part):  # not followed, as by open_part (h5py would)
+            raise ConfigError(f"cannot create {self.path}: {self._part} is a symbolic link")
         try:
             self._f = h5py.File(self._part, "w")
         except OSError as exc:
