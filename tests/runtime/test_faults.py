@@ -191,6 +191,33 @@ def test_gripper_down_holds_the_last_force_and_reports(synthetic, reference, tmp
     assert np.all(held["force_pct"] == TASK.min_force_pct)
 
 
+@pytest.mark.parametrize("per_packet, offset_us", [(1, 0), (2, 0), (2, 500), (3, 1000)])
+def test_a_long_gripper_outage_is_retried_whatever_the_packet_size(synthetic, reference,
+                                                                    per_packet, offset_us):
+    # 12 failed windows (past the 10 after which retries thin out to every 100 windows), then
+    # the gripper is back: the command must go through however many windows each feed closes
+    class DownAfterGrasp(FlakyGripper):
+        def send(self, force_pct, t_us):
+            self.calls += 1
+            if 1 < self.calls <= 1 + self.fail:
+                raise GripperError("bus off")
+            self.accepted.append(force_pct)
+
+    ev = synthetic.events
+    t0 = int(ev["t"][0])
+    gripper = DownAfterGrasp(fail=36)  # 12 windows of 3 attempts
+    p = Pipeline(TASK, geometry=synthetic.geometry, sink=gripper, retries=2)
+    step_us = 500 * per_packet
+    edges = list(range(t0 + offset_us, int(ev["t"][-1]) + step_us, step_us))
+    for a, b in zip([t0] + edges[:-1], edges, strict=True):
+        p.feed(ev[(ev["t"] >= a) & (ev["t"] < b)], until_us=b)
+    p.finish()
+    slip_force = commands_of(reference)[1][1]
+    assert gripper.accepted == [TASK.min_force_pct, slip_force]
+    failed = [c.t_us for c in p.commands if not c.sent]
+    assert len(failed) == 12 and all(b > a for a, b in zip(failed, failed[1:], strict=False))
+
+
 def test_gripper_bug_is_handled_like_a_failure(synthetic):
     p = run_replay(synthetic, TASK, sink=FlakyGripper(fail=10**6, error=RuntimeError), retries=0)
     assert p.force_pct is None and all(not c.sent for c in p.commands)
@@ -275,3 +302,55 @@ def test_force_never_decreases_nor_exceeds_the_cap(outputs, failures):
     p.finish()
     assert sent == sorted(sent) and all(f <= 70.0 for f in sent)
     assert all(c.force_pct <= 70.0 for c in p.commands)
+
+
+def test_ctrl_c_during_the_warm_up_still_closes_everything(tmp_path):
+    class CtrlCInWarmup:  # a SIGINT landing while warmup() runs (it calls decide once)
+        def decide(self, edge, corner):
+            raise KeyboardInterrupt
+
+    closed = []
+
+    class Sink(CallbackSink):
+        def close(self):
+            closed.append("sink")
+
+    class Source(ReplaySource):
+        def close(self):
+            closed.append("source")
+
+    ev = slip_recording(seed=2, duration_us=20_000).events
+    task = TaskScript(approach="baseline", sampling_us=5000, grasp_us=0)
+    log = RunLogWriter(tmp_path / "run.h5", window_us=500)
+    p = Pipeline(task, geometry=DAVIS240C, log=log, controller=CtrlCInWarmup(),
+                 sink=Sink(lambda force, t: None))
+    report = run(Source(EventArray(ev, DAVIS240C), window_us=500), p)
+    assert report.status == "interrupted" and p.closed
+    assert sorted(closed) == ["sink", "source"]
+    assert read_runlog(tmp_path / "run.h5").status == "interrupted"
+
+
+def test_a_live_session_reports_a_transition_applied_by_a_call_closing_no_window():
+    from evslip.runtime.stages import TASK_PRESETS
+
+    seen = []
+    src = QueueSource(DAVIS240C, stall_timeout_s=None)
+    p = Pipeline(TASK_PRESETS["external"], geometry=DAVIS240C)
+    session = LiveSession(p, src, on_step=seen.append).start()
+    ev = slip_recording(seed=2, duration_us=20_000).events
+    t0 = int(ev["t"][0])
+    session.trigger("SAMPLING")
+    src.put(ev[ev["t"] < t0 + 4_900])
+    deadline = time.time() + 5
+    while p.n_events < int(np.sum(ev["t"] < t0 + 4_900)) and time.time() < deadline:
+        time.sleep(0.01)
+    with session.lock:
+        seen.append(p.advance_to(t0 + 5_000))
+    session.trigger("GRASPING")
+    # only events of the window still open: the grasp is applied, no window closes
+    src.put(ev[(ev["t"] >= t0 + 5_000) & (ev["t"] < t0 + 5_400)])
+    session.stop()
+    reasons = [c.reason for step in seen for c in step.commands]
+    assert reasons.count("grasp") == 1
+    stages = [c.stage.name for step in seen for c in step.stage_changes]
+    assert "GRASPING" in stages and stages[-1] == "DONE"

@@ -169,3 +169,25 @@ def test_a_start_ahead_of_the_stream_is_not_applied_early():
     assert first.stage_changes == [] and p.stage == Stage.IDLE
     last = p.finish()
     assert [(c.previous, c.stage) for c in last.stage_changes] == [(Stage.IDLE, Stage.DONE)]
+
+
+def test_a_sampling_stage_too_short_to_calibrate_is_refused_up_front():
+    from evslip.core import DAVIS240C
+
+    with pytest.raises(ConfigError, match="at least 5"):
+        Pipeline(TaskScript(approach="baseline", sampling_us=2000, grasp_us=0),
+                 geometry=DAVIS240C)
+    Pipeline(TaskScript(approach="baseline", sampling_us=2500, grasp_us=0), geometry=DAVIS240C)
+
+
+def test_a_trigger_time_the_stream_has_passed_is_refused(synthetic):
+    ev = synthetic.events
+    t0 = int(ev["t"][0])
+    p = Pipeline(SYN_TASK, geometry=synthetic.geometry)
+    p.feed(ev[ev["t"] < t0 + 350_000])
+    with pytest.raises(ConfigError, match="in the past"):
+        p.recalibrate(20_000, t_us=t0 + 100_000)
+    with pytest.raises(ConfigError, match="in the past"):
+        p.trigger("DONE", t_us=t0 + 100_000)
+    later = p.trigger("DONE", t_us=t0 + 400_000)
+    assert later >= t0 + 400_000 and p.faults == []

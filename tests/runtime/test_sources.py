@@ -74,6 +74,26 @@ def test_queue_source_delivers_in_order_and_ends():
     assert src.closed
 
 
+def test_a_full_bounded_queue_never_blocks_close():
+    import threading
+
+    ev = slip_recording(seed=2, duration_us=5_000).events
+    src = QueueSource(DAVIS240C, stall_timeout_s=None, maxsize=1)
+    src.put(ev[:10])  # full, nobody iterating yet
+    producer = threading.Thread(target=src.put, args=(ev[10:20],), daemon=True)
+    producer.start()  # blocked on the full queue
+    closer = threading.Thread(target=src.close, daemon=True)
+    closer.start()
+    closer.join(2.0)
+    producer.join(2.0)
+    assert not closer.is_alive() and not producer.is_alive()
+    got = list(src)  # the queued packet, then the end (no end marker fitted)
+    assert [len(p.events) for p in got] == [10]
+    for bad in (0, -1.0):
+        with pytest.raises(ConfigError, match="stall_timeout_s"):
+            QueueSource(DAVIS240C, stall_timeout_s=bad)
+
+
 def test_ros1_event_array_codec_round_trip(short):
     for ros_version in (1, 2):
         buff, _ = serialize_event_array(short.events[:100], DAVIS240C, ros_version=ros_version,

@@ -119,6 +119,7 @@ class SlipNode:
         self._pending: list[Any] = []
         self.session: LiveSession | None = None
         self._stopped = False
+        self._life = threading.Lock()  # start (first event) vs stop (shutdown)
         self._wrench_before_start = False
         self._window_cls = message_class("evslip_msgs/SlipWindow")
         self._pub_window = rospy.Publisher("~window", self._window_cls, queue_size=4096)
@@ -189,9 +190,13 @@ class SlipNode:
             self.rospy.logerr_throttle(1.0, f"evslip: bad dvs_msgs/EventArray: {exc}")
             return
         if self.session is None:
-            if self._stopped:
-                return
-            self._start(SensorGeometry(width or 240, height or 180))
+            # under the lock: a shutdown (stop) during the warm-up waits for it and then stops
+            # the new session, and two callback threads do not both start one
+            with self._life:
+                if self._stopped:
+                    return
+                if self.session is None:
+                    self._start(SensorGeometry(width or 240, height or 180))
         self.session.source.put(events)
 
     def _on_wrench(self, msg: Any) -> None:
@@ -264,9 +269,10 @@ class SlipNode:
         self.rospy.logerr(f"evslip: the pipeline stopped: {type(exc).__name__}: {exc}")
 
     def stop(self) -> None:
-        if self._stopped:
-            return
-        self._stopped = True
+        with self._life:
+            if self._stopped:
+                return
+            self._stopped = True
         if self.session is not None:
             summary = self.session.stop()
             self.rospy.loginfo("evslip: %s; %d windows, %d episodes, %d commands, force %s %%",

@@ -280,6 +280,14 @@ class Pipeline:
         self.retries = retries
         self.on_backwards = on_backwards
         self.min_sampling_windows = int(min_sampling_windows)
+        if (task.sampling_us is not None
+                and task.sampling_us // task.window_us < self.min_sampling_windows):
+            # refused now rather than when the sampling ends, mid-run
+            raise ConfigError(
+                f"sampling_us={task.sampling_us} holds {task.sampling_us // task.window_us} "
+                f"window(s) of {task.window_us} us; calibrating needs at least "
+                f"{self.min_sampling_windows} (sampling_us >= "
+                f"{self.min_sampling_windows * task.window_us})")
 
         self.machine = StageMachine(task)
         # Windows, noise sampling, slip detection and episodes: one kernel call per chunk.
@@ -291,7 +299,8 @@ class Pipeline:
         self.latency = LatencyRecorder(task.deadline)
 
         self.force_pct: float | None = None  # force the gripper accepted last
-        self._pending: tuple[float, float, int, int] | None = None  # failed command to retry
+        # failed command to retry: (force, proposed, window start, attempts, next retry time)
+        self._pending: tuple[float, float, int, int, int] | None = None
         self._t_max: int | None = None
         self._carry_ns = 0
         self._triggers: list[tuple[str, Stage | None, int | None, int | None]] = []
@@ -365,14 +374,18 @@ class Pipeline:
         return self.counter.n_slip_windows
 
     def _next_boundary(self, t_us: int | None) -> int | None:
-        """First window start at or after ``t_us`` (default: after the newest event)."""
+        """First window start at or after ``t_us`` (default: after the newest event). A
+        ``t_us`` the stream has passed already is refused (it would backdate the change)."""
         origin = self.counter.origin_us
+        known = [v for v in (None if self._t_max is None else self._t_max + 1,
+                             self._horizon, self.counter.next_start_us) if v is not None]
         if t_us is None:
-            known = [v for v in (None if self._t_max is None else self._t_max + 1,
-                                 self._horizon, self.counter.next_start_us) if v is not None]
             if not known:
                 return None
             t_us = max(known)
+        elif known and int(t_us) < max(known):
+            raise ConfigError(f"t_us={int(t_us)} is in the past: the stream is at "
+                              f"{max(known)} us; give a later time, or none for the next window")
         if origin is None:
             return int(t_us)
         w = self.task.window_us
@@ -808,7 +821,11 @@ class Pipeline:
             self._pending = None
         else:
             status = COMMAND_FAILED
-            self._pending = (force, proposed, window_start, total)
+            # the next window at first; after 10 failed windows, every 100 windows (a gripper
+            # that is down for long must not flood the log)
+            w = self.task.window_us
+            wait = w if total // (self.retries + 1) < 10 else 100 * w
+            self._pending = (force, proposed, window_start, total, t_us + wait)
             kind = "gripper" if isinstance(error, GripperError) else "gripper-bug"
             self._fault(t_us, kind, f"command {force:.2f} % failed after {total} attempt(s): "
                         f"{error}; holding {self.force_pct} %")
@@ -816,13 +833,11 @@ class Pipeline:
                                     reason))
 
     def _retry_pending(self, t_us: int, commands: list[GripCommand]) -> None:
-        force, proposed, window_start, before = self._pending
-        if commands and commands[-1].t_us == t_us:
-            return  # already tried in this window
-        # Every window at first; after 10 failed windows, every 100 windows (a gripper that
-        # is down for long must not flood the log).
-        failed_windows = before // (self.retries + 1)
-        if failed_windows >= 10 and (t_us - window_start) // self.task.window_us % 100:
+        """Re-send the failed command once its retry time is reached (``t_us``: the end of the
+        newest window closed). Due times, not window counts modulo a period, so a retry is never
+        skipped for good however many windows each call closes."""
+        force, proposed, window_start, before, due = self._pending
+        if t_us < due:
             return
         self._send(force, proposed, t_us, window_start, commands, "retry",
                    attempts_before=before)

@@ -65,12 +65,15 @@ def run(source: Any, pipeline: Pipeline, *,
         Stop (status ``complete``) after this many windows.
     """
     status = "failed"
-    pipeline.warmup()
-    realtime_gc()
     start = time.perf_counter()
     last_progress = 0.0
     step = None
     try:
+        # inside the try: a Ctrl-C during the warm-up (seconds on a cold JIT cache) also
+        # closes the log, the sink and the source
+        pipeline.warmup()
+        realtime_gc()
+        start = time.perf_counter()
         for packet in source:
             if pipeline.clock is None and getattr(source, "clock", None) is not None:
                 pipeline.clock = source.clock
@@ -95,6 +98,11 @@ def run(source: Any, pipeline: Pipeline, *,
     return RunReport(status, summary, time.perf_counter() - start)
 
 
+def _worth_telling(step: StepResult) -> bool:
+    return bool(len(step) or step.commands or step.stage_changes or step.episodes
+                or step.thresholds)
+
+
 class LiveSession:
     """A pipeline run by a worker thread on pushed events (the core of the ROS node).
 
@@ -106,7 +114,9 @@ class LiveSession:
         The :class:`~evslip.runtime.sources.QueueSource` producers push into (its stall timeout
         keeps windows closing when the stream stops).
     on_step:
-        Called from the worker thread with every :class:`StepResult` that completed windows.
+        Called from the worker thread with every :class:`StepResult` that completed windows or
+        holds a command, a stage change, an ended episode or new thresholds (a transition can
+        be applied by a call that closes no window).
     on_error:
         Called with an exception that stopped the worker (the session is then stopped).
     """
@@ -135,7 +145,7 @@ class LiveSession:
                         break
                     step = self.pipeline.feed(packet.events, until_us=packet.until_us,
                                               wrench=packet.wrench)
-                if self.on_step is not None and len(step):
+                if self.on_step is not None and _worth_telling(step):
                     self.on_step(step)
         except BaseException as exc:  # report, then stop: the node must not die silently
             self.error = exc
@@ -160,7 +170,7 @@ class LiveSession:
         with self.lock:
             if not self.pipeline.finished and not self.pipeline.closed:
                 step = self.pipeline.finish()
-                if self.on_step is not None and len(step):
+                if self.on_step is not None and _worth_telling(step):
                     self.on_step(step)
             if self.status == "running":
                 self.status = "complete"

@@ -297,6 +297,10 @@ class _QueueItem:
     arrived_ns: int = field(default_factory=time.perf_counter_ns)
 
 
+#: How often a blocked producer or an idle iterator looks at the closed flag (seconds).
+_POLL_S = 0.1
+
+
 class QueueSource:
     """A push source: producers call :meth:`put` from any thread; the pipeline iterates.
 
@@ -321,6 +325,11 @@ class QueueSource:
 
     def __init__(self, geometry: SensorGeometry, *, stall_timeout_s: float | None = 0.05,
                  maxsize: int = 0, metadata: dict | None = None) -> None:
+        if stall_timeout_s is not None and not float(stall_timeout_s) > 0:
+            raise ConfigError(f"stall_timeout_s must be positive (or None: never), got "
+                              f"{stall_timeout_s!r}")
+        if not isinstance(maxsize, int) or maxsize < 0:
+            raise ConfigError(f"maxsize must be a non-negative integer, got {maxsize!r}")
         self.geometry = geometry
         self.metadata = dict(metadata or {"format": "live"})
         self.stall_timeout_s = stall_timeout_s
@@ -330,16 +339,25 @@ class QueueSource:
         self.stalls = 0
 
     def put(self, events: np.ndarray, wrench: np.ndarray | None = None) -> None:
-        """Hand over a chunk of events (and/or F/T rows)."""
-        if self._closed.is_set():
-            return
-        self._queue.put(_QueueItem(events, _as_wrench(wrench)))
+        """Hand over a chunk of events (and/or F/T rows). On a full bounded queue this waits
+        for room, or returns (dropping the chunk) once the source is closed."""
+        item = _QueueItem(events, _as_wrench(wrench))
+        while not self._closed.is_set():
+            try:
+                self._queue.put(item, timeout=_POLL_S)
+                return
+            except queue.Full:
+                continue
 
     def close(self) -> None:
-        """End the stream: iteration stops after the queued packets."""
+        """End the stream: iteration stops after the queued packets. Never blocks: on a full
+        queue the iterator ends once it has drained it."""
         if not self._closed.is_set():
             self._closed.set()
-            self._queue.put(_CLOSED)
+            try:
+                self._queue.put_nowait(_CLOSED)
+            except queue.Full:
+                pass
 
     @property
     def closed(self) -> bool:
@@ -355,12 +373,14 @@ class QueueSource:
         advanced_to: int | None = None
         while True:
             if due_ns is None:
-                timeout = self.stall_timeout_s
+                timeout = _POLL_S if self.stall_timeout_s is None else self.stall_timeout_s
             else:
                 timeout = max(0.0, (due_ns - time.perf_counter_ns()) / 1e9)
             try:
                 item = self._queue.get(timeout=timeout)
             except queue.Empty:
+                if self._closed.is_set():
+                    return  # closed on a full queue (no end marker), now drained
                 # nothing queued (a backlog is never a stall) and no events for a step
                 if due_ns is not None:
                     now = time.perf_counter_ns()
