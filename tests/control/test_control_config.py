@@ -63,7 +63,7 @@ CASES = [
     (edit('range = [0.0, 30.0]', 'range = [0.0]'), "range = [0.0]", 0, "must be [low, high]"),
     (edit('range = [0.0, 30.0]', 'range = [0.0, "x"]'), 'range = [0.0, "x"]', 0,
      "must be a number"),
-    (edit('points = 1001', 'points = 1', 1), "points = 1\n", 0, "integer >= 2"),
+    (edit('points = 1001', 'points = 1', 1), "points = 1\n", 0, "integer in 2.."),
     (edit('M = { shape = "triangle", params = [0.0, 50.0, 100.0] }',
           'M = { shape = "triangle", params = [0.0, 175.0, 100.0] }'), "175.0", 0,
      "inputs.edge.sets.M.params: triangle needs a <= b <= c"),

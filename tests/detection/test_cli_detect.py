@@ -87,7 +87,7 @@ def test_detect_bag_with_ft_classifies_the_trial(tmp_path, capsys):
     (["--sampling", "zero:1"], "START:END"),
     (["--sampling", "0:0.001"], "2 complete window"),
     (["--sampling", "0:0.005", "--window-us", "500", "--step-us", "300"], "must divide"),
-    (["--sampling", "0:0.005", "--window-us", "0"], "positive integer"),
+    (["--sampling", "0:0.005", "--window-us", "0"], "not in the range"),
     (["--sampling", "0:0.005", "--ft-topic", "/ft"], "needs a ROS bag"),
     (["--sampling", "0:0.005", "--sbias", "-1"], "sbias"),
     (["--sampling", "0:0.005", "--preset", "nope"], "preset"),

@@ -37,4 +37,4 @@ def test_demo_rejects_a_bad_sampling_interval(tmp_path, shared_data):
     path = shared_data / "davis240c" / "shapes_translation" / "events.txt"
     result = CliRunner().invoke(cli, ["demo", "--input", str(path), "--sampling-s", "-1",
                                       "--out", str(tmp_path)])
-    assert result.exit_code == 2 and "error" in result.output
+    assert result.exit_code == 2 and "error" in result.output.lower()

@@ -8,6 +8,7 @@ import math
 
 import click
 
+from evslip.cli.checks import figure_path, outputs_apart
 from evslip.control import (
     DEFAULT_CORNER_RANGE,
     DEFAULT_EDGE_RANGE,
@@ -66,6 +67,11 @@ def _controller(config: str | None, edge_range: str | None,
 def control(edge, corner, edge_range, corner_range, config, as_json, surface):
     """Grip force (% of the holding force) for an incipient slip of EDGE and CORNER events,
     by the paper's Mamdani controller (Algorithm 3, Table III) or a --config file."""
+    figure_path(surface, "--surface")
+    outputs_apart({"--config": config}, {"--surface": surface})
+    for name, value in (("--edge", edge), ("--corner", corner)):
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"{name} is a count of events: a finite number >= 0, got {value}")
     ctl = _controller(config, edge_range, corner_range)
     if surface is None and (edge is None or corner is None):
         raise ConfigError("give --edge and --corner (or --surface FILE)")

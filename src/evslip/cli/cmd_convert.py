@@ -6,6 +6,7 @@ import os
 
 import click
 
+from evslip.cli.checks import CHUNK_SIZE, outputs_apart
 from evslip.cli.io_options import (
     dropped_count,
     on_unsorted_option,
@@ -13,7 +14,6 @@ from evslip.cli.io_options import (
     progress_bar,
     tracked,
 )
-from evslip.errors import ConfigError
 from evslip.io import DEFAULT_CHUNK_SIZE, write_events
 
 
@@ -21,7 +21,7 @@ from evslip.io import DEFAULT_CHUNK_SIZE, write_events
 @click.argument("src")
 @click.argument("dst")
 @click.option("--topic", default=None, help="Event topic of a ROS bag input.")
-@click.option("--chunk-size", type=click.IntRange(min=1), default=DEFAULT_CHUNK_SIZE,
+@click.option("--chunk-size", type=CHUNK_SIZE, default=DEFAULT_CHUNK_SIZE,
               show_default=True, help="Events per chunk (memory stays bounded by it).")
 @click.option("--format", "fmt", default=None,
               type=click.Choice(["text", "npy", "npz", "hdf5", "rosbag1", "rosbag2"]),
@@ -32,8 +32,7 @@ from evslip.io import DEFAULT_CHUNK_SIZE, write_events
 def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | None,
             width: int | None, height: int | None, on_unsorted: str) -> None:
     """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, ROS 2 folder), streaming."""
-    if os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst):
-        raise ConfigError(f"convert: {dst} is the input file")
+    outputs_apart({"SRC": src}, {"DST": dst})
     with open_stream(src, topic, chunk_size, width, height, on_unsorted) as stream:
         total = len(stream) if hasattr(stream, "__len__") else None
         with progress_bar(f"{os.path.basename(src)} -> {os.path.basename(dst.rstrip('/'))}",

@@ -9,6 +9,8 @@ import time
 
 import click
 
+from evslip.cli.checks import SEED, Seconds
+
 
 def _fmt(v, spec="{:.1f}") -> str:
     return "-" if v is None else spec.format(v)
@@ -17,12 +19,12 @@ def _fmt(v, spec="{:.1f}") -> str:
 @click.command("demo")
 @click.option("--out", "out", type=click.Path(file_okay=False), default="results/demo",
               show_default=True, help="Where report.html, task.png and summary.json go.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the trial.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the trial.")
 @click.option("--scenario", default="manipulation", show_default=True,
               help="Simulator scenario (manipulation, lift-slip, load, ...).")
 @click.option("--input", "input_path", type=click.Path(exists=True), default=None,
               help="Run detection and control on this recording instead of the simulator.")
-@click.option("--sampling-s", type=float, default=0.5, show_default=True,
+@click.option("--sampling-s", type=Seconds(positive=True), default=0.5, show_default=True,
               help="With --input: noise-sampling interval, the first N seconds (nothing moves).")
 def demo(out, seed, scenario, input_path, sampling_s):
     """Event-based slip detection and fuzzy grip-force control, end to end, with a report."""

@@ -8,6 +8,7 @@ import math
 
 import click
 
+from evslip.cli.checks import WINDOW_US, figure_path, outputs_apart
 from evslip.cli.io_options import (
     dropped_count,
     geometry_options,
@@ -62,7 +63,7 @@ def _read_wrench(path: str, fmt: str, topic: str | None):
               show_default=True, help="Feature detector labelling edges and corners.")
 @click.option("--preset", default="paper", show_default=True,
               help="Feature detector preset (paper, rpg, ...).")
-@click.option("--window-us", type=int, default=500, show_default=True,
+@click.option("--window-us", type=WINDOW_US, default=500, show_default=True,
               help="Window length in microseconds (paper: 500; 10000 for its 10 ms comparison).")
 @click.option("--step-us", type=int, default=None,
               help="Step between window starts (default: the window; must divide it).")
@@ -92,6 +93,9 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling,
     from evslip.io import detect_format, open_events
 
     start_end = parse_sampling(sampling)
+    figure_path(plot_path, "--plot")
+    outputs_apart({"IN": input_path},
+                  {"--out": out_path, "--windows": windows_path, "--plot": plot_path})
     options = reader_options(on_unsorted, width, height)
     # The F/T series first: a missing topic is reported before the (longer) event decoding.
     wrench = _read_wrench(input_path, detect_format(input_path), ft_topic)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import click
 
+from evslip.cli.checks import SEED
 from evslip.errors import ConfigError
 
 NAMES = ("accuracy", "accuracy-noise", "sampling-rate", "noise-levels", "features", "detectors",
@@ -13,13 +14,14 @@ NAMES = ("accuracy", "accuracy-noise", "sampling-rate", "noise-levels", "feature
 
 @click.command("experiment")
 @click.argument("name", type=click.Choice(NAMES))
-@click.option("--trials", type=int, default=None,
+@click.option("--trials", type=click.IntRange(1, 100_000), default=None,
               help="Trials per experiment (suppression: per condition). Default: the paper's.")
-@click.option("--workers", type=int, default=1, show_default=True,
-              help="Worker processes of the local Dask cluster (1 = in this process, no Dask).")
+@click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True,
+              help="Worker processes of the local Dask cluster (1 = in this process, no Dask; "
+                   "more than the machine's cores only adds overhead).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run on an existing Dask cluster, e.g. tcp://host:8786.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Base seed of the trials.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Base seed of the trials.")
 @click.option("--quick", is_flag=True,
               help="Shortened scenarios without the moving LED (smoke runs, CI; see "
                    "docs/experiments.md). Not comparable with the paper.")

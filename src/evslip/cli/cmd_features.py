@@ -10,6 +10,7 @@ from typing import Any
 import click
 import numpy as np
 
+from evslip.cli.checks import CHUNK_SIZE, outputs_apart
 from evslip.cli.io_options import (
     dropped_count,
     geometry_options,
@@ -82,7 +83,7 @@ def label_recording(path: str, *, detector: str, preset: str | None, chunk_size:
               help="Write the int8 labels (0 flat, 1 edge, 2 corner), one per input event in "
                    "input order (per kept event with --on-unsorted drop), to this .npy file.")
 @click.option("--topic", default=None, help="Event topic of a ROS bag.")
-@click.option("--chunk-size", type=click.IntRange(min=1), default=DEFAULT_CHUNK_SIZE,
+@click.option("--chunk-size", type=CHUNK_SIZE, default=DEFAULT_CHUNK_SIZE,
               show_default=True, help="Events per chunk (memory bound).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @on_unsorted_option
@@ -93,6 +94,7 @@ def features(path: str, detector: str, preset: str | None, out: str | None, topi
     """Label each event of PATH with e-Harris, e-FAST or ARC*; print counts and speed."""
     if out is not None and Path(out).suffix != ".npy":
         raise ConfigError(f"--out must be a .npy file, got {out}")
+    outputs_apart({"PATH": path}, {"--out": out})
     options = reader_options(on_unsorted, width, height)
     labels, summary = label_recording(path, detector=detector, preset=preset,
                                       chunk_size=chunk_size, topic=topic, on_unsorted=on_unsorted,

@@ -6,6 +6,7 @@ import json
 
 import click
 
+from evslip.cli.checks import CHUNK_SIZE
 from evslip.cli.io_options import geometry_options, on_unsorted_option, open_stream, summarize
 from evslip.io import DEFAULT_CHUNK_SIZE
 
@@ -14,7 +15,7 @@ from evslip.io import DEFAULT_CHUNK_SIZE
 @click.argument("path")
 @click.option("--topic", default=None, help="Event topic of a ROS bag (default: found by type).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-@click.option("--chunk-size", type=click.IntRange(min=1), default=DEFAULT_CHUNK_SIZE,
+@click.option("--chunk-size", type=CHUNK_SIZE, default=DEFAULT_CHUNK_SIZE,
               show_default=True, help="Events read per chunk.")
 @on_unsorted_option
 @geometry_options

@@ -10,18 +10,20 @@ import sys
 
 import click
 
+from evslip.cli.checks import SEED, WINDOW_US, Seconds, outputs_apart
 from evslip.errors import ConfigError
 
 
 def _parse_speed(text: str) -> float | None:
-    if text.lower() in ("max", "inf", "0"):
+    if text.lower() in ("max", "inf"):
         return None
     try:
         speed = float(text)
     except ValueError:
         raise ConfigError(f"--speed must be 'max' or a positive factor, got {text!r}") from None
-    if not (math.isfinite(speed) and speed > 0):
-        raise ConfigError(f"--speed must be 'max' or a positive factor, got {text!r}")
+    if not (math.isfinite(speed) and speed >= 1e-3):
+        raise ConfigError(f"--speed must be 'max' or a factor of real time >= 0.001, got "
+                          f"{text!r}")
     return speed
 
 
@@ -39,7 +41,8 @@ def _progress_line(pipeline, _step) -> str:
 @click.command("run")
 @click.argument("source", metavar="SOURCE")
 @click.option("--speed", default="max", show_default=True,
-              help="Replay pace: 'max' (as fast as possible) or a factor of real time (1 = live).")
+              help="Replay pace: 'max' (as fast as possible) or a factor of real time (1 = live; "
+                   "at least 0.001).")
 @click.option("--task", "task_path", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Task script (TOML): stages, detection, forces (see docs/runtime.md).")
 @click.option("--gripper", type=click.Choice(["none", "sim", "topic", "baxter"]), default=None,
@@ -56,13 +59,13 @@ def _progress_line(pipeline, _step) -> str:
               default=None, help="Override the task's approach.")
 @click.option("--detector", type=click.Choice(["harris", "fast", "arcstar"]), default=None,
               help="Override the task's feature detector.")
-@click.option("--window-us", type=int, default=None, help="Override the task's window.")
-@click.option("--sampling-s", type=float, default=None,
+@click.option("--window-us", type=WINDOW_US, default=None, help="Override the task's window.")
+@click.option("--sampling-s", type=Seconds(), default=None,
               help="Override the noise-sampling duration (seconds from the start).")
-@click.option("--grasp-s", type=float, default=None, help="Override the grasp duration.")
+@click.option("--grasp-s", type=Seconds(), default=None, help="Override the grasp duration.")
 @click.option("--min-force", type=float, default=None, help="Grasp force g_f^min in %.")
 @click.option("--max-force", type=float, default=None, help="Force cap g_f^max in %.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of sim:NAME.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of sim:NAME.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 @click.option("--quiet", is_flag=True, help="No live progress line.")
 def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id, log_path,
@@ -79,6 +82,7 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
     from evslip.runtime.runner import run as run_loop
 
     pace = _parse_speed(speed)
+    outputs_apart({"SOURCE": source}, {"--log": log_path})
     task = stages.load_task(task_path) if task_path else stages.TASK_PRESETS["paper"]
     is_sim = source.startswith("sim:")
     overrides = {}

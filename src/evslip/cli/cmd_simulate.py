@@ -7,6 +7,7 @@ import json
 
 import click
 
+from evslip.cli.checks import SEED, Seconds
 from evslip.errors import ConfigError
 
 _SCENARIOS = ("noise", "load", "load-noise", "lift-slip", "manipulation")
@@ -15,11 +16,11 @@ _NOISE = ("clean", "davis240c", "noisy")
 
 @click.command("simulate")
 @click.argument("scenario", type=click.Choice(_SCENARIOS))
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Seeds the scenario (drop height, timing, offsets) and every noise source.")
-@click.option("--duration", "duration_s", type=float, default=None,
-              help="Seconds to simulate (default: the scenario's length).")
-@click.option("--sampling", "sampling_s", type=float, default=None,
+@click.option("--duration", "duration_s", type=Seconds(3600.0, positive=True), default=None,
+              help="Seconds to simulate, at most an hour (default: the scenario's length).")
+@click.option("--sampling", "sampling_s", type=Seconds(3600.0), default=None,
               help="Seconds of the quiet sampling stage before the grasp; the scenario's "
                    "later phases move with it (default: the scenario's, 1 s).")
 @click.option("--noise", type=click.Choice(_NOISE), default="davis240c", show_default=True,

@@ -58,7 +58,8 @@ class GuardedGroup(click.Group):
         except EvslipError as exc:
             click.echo(f"error: {exc}", err=True)
             ctx.exit(EXIT_USER_ERROR)
-        except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        except (FileNotFoundError, IsADirectoryError, NotADirectoryError, FileExistsError,
+                PermissionError) as exc:
             name = exc.filename if exc.filename is not None else ""
             click.echo(f"error: {exc.strerror or exc}: {name}", err=True)
             ctx.exit(EXIT_USER_ERROR)
@@ -82,13 +83,28 @@ def _register_commands(group: click.Group) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (used by the console script and by tests)."""
+    """Run the CLI; returns the exit code (used by the console script and by tests).
+
+    A bad option or argument (click's usage errors) is one ``error: ...`` line with the
+    command's ``--help`` hint, exit code 2, like evslip's own errors."""
     try:
-        cli.main(args=argv, prog_name="evslip", standalone_mode=True)
+        # (not standalone: click then returns ctx.exit's code instead of raising SystemExit)
+        code = cli.main(args=argv, prog_name="evslip", standalone_mode=False)
+    except click.exceptions.UsageError as exc:
+        hint = ""
+        if exc.ctx is not None:
+            hint = f" (see '{exc.ctx.command_path} --help')"
+        click.echo(f"error: {exc.format_message()}{hint}", err=True)
+        return EXIT_USER_ERROR
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return 1
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 1)
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

@@ -41,6 +41,7 @@ import numpy as np
 from evslip.control.engine import (
     DEFAULT_UNIVERSE_POINTS,
     DEFUZZIFICATION_METHODS,
+    MAX_POINTS,
     ControllerSpec,
     FuzzyController,
     FuzzySet,
@@ -183,8 +184,9 @@ class _Validator:
         if not lo < hi:
             raise self.error(key_path + ("range",), f"needs low < high, got [{lo:g}, {hi:g}]")
         points = var.get("points", DEFAULT_UNIVERSE_POINTS)
-        if isinstance(points, bool) or not isinstance(points, int) or points < 2:
-            raise self.error(key_path + ("points",), f"must be an integer >= 2, got {points!r}")
+        if isinstance(points, bool) or not isinstance(points, int) or not 2 <= points <= MAX_POINTS:
+            raise self.error(key_path + ("points",),
+                             f"must be an integer in 2..{MAX_POINTS}, got {points!r}")
         unit = self.string(var.get("unit", ""), key_path + ("unit",))
         if "sets" not in var:
             raise self.error(key_path, "missing key 'sets'")

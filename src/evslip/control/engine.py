@@ -35,6 +35,11 @@ _BAD_INPUT = K.BAD_INPUT
 DEFAULT_UNIVERSE_POINTS = 1001
 
 
+
+#: Most points of a variable's universe (the paper uses 1001; 1e6 is ~8 MB per set).
+MAX_POINTS = 1_000_000
+
+
 @dataclass(frozen=True)
 class FuzzySet:
     """A named fuzzy set (linguistic term) of a variable, e.g. ``S`` with a triangle."""
@@ -84,9 +89,9 @@ class Variable:
             raise ConfigError(f"variable {self.name!r}: range needs low < high, "
                               f"got [{self.low}, {self.high}]")
         if isinstance(self.points, bool) or not isinstance(self.points, (int, np.integer)) \
-                or self.points < 2:
-            raise ConfigError(f"variable {self.name!r}: points must be an integer >= 2, "
-                              f"got {self.points!r}")
+                or not 2 <= self.points <= MAX_POINTS:
+            raise ConfigError(f"variable {self.name!r}: points must be an integer in "
+                              f"2..{MAX_POINTS}, got {self.points!r}")
         object.__setattr__(self, "points", int(self.points))
         sets = tuple(self.sets)
         if not sets:

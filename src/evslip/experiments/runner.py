@@ -104,7 +104,7 @@ def run_trials(
             else:
                 try:
                     client = Client(scheduler, timeout="10s")
-                except OSError as exc:
+                except (OSError, ValueError) as exc:  # ValueError: not an address
                     raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
             with client:
                 futures = [client.submit(run_one, spec, pure=False, key=f"trial-{spec.experiment}-{spec.index}")

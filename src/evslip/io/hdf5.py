@@ -34,6 +34,7 @@ from evslip.errors import ConfigError, EventFormatError
 from evslip.io.numpy_io import _ALIASES, _convert, _reader_options
 from evslip.io.open import (
     OrderGuard,
+    check_target,
     remove_part,
     scan_geometry,
 )
@@ -370,6 +371,7 @@ class Hdf5Writer:
         self._part = self.path + ".part"
         self.geometry = geometry
         self.step = int(index_step_us)
+        check_target(self.path)
         if os.path.islink(self._part):  # not followed, as by open_part (h5py would)
             raise ConfigError(f"cannot create {self.path}: {self._part} is a symbolic link")
         try:

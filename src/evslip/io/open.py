@@ -398,11 +398,23 @@ def cannot_create(target: str, exc: OSError) -> ConfigError:
     return ConfigError(f"cannot create {target}: {os.strerror(exc.errno) if exc.errno else exc}")
 
 
+def check_target(target: str) -> None:
+    """Refuse a target that exists and is not a regular file (a device such as /dev/null, a
+    FIFO, a symbolic link): the writers rename their finished file over the target, which
+    would replace it with a regular file. A folder is left to the format (a ROS 2 bag is one)."""
+    if os.path.islink(target) or (os.path.exists(target) and not os.path.isdir(target)
+                                  and not os.path.isfile(target)):
+        what = "a symbolic link" if os.path.islink(target) else "not a regular file"
+        raise ConfigError(f"cannot write {target}: it is {what} (the finished file would "
+                          "replace it); write to a regular path")
+
+
 def open_part(target: str) -> BinaryIO:
     """Open ``target + ".part"`` for writing: the file a writer renames to ``target`` once
     complete, so that a failed write never leaves a truncated ``target``. A symbolic link of
     that name is not followed (the write would land in whatever it points to): it is an error,
     as a folder is. Only after this returned is the ``.part`` the writer's to remove."""
+    check_target(target)
     flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0)
     try:
         fd = os.open(target + ".part", flags, 0o666)
@@ -463,6 +475,7 @@ def write_events(path: str | os.PathLike[str], events: Any, *,
         Unwritable target or bad options, or events breaking the invariants (unsorted,
         outside the sensor).
     """
+    check_target(os.fspath(path).rstrip("/") or os.fspath(path))
     fmt = write_format(path, format)
     chunks, geometry, _ = _source(events, geometry)
     target = os.fspath(path)

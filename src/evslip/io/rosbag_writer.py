@@ -70,6 +70,11 @@ def serialize_event_array(events: np.ndarray, geometry: SensorGeometry, *, ros_v
     sec, nsec = _split_time(events["t"])
     fid = frame_id.encode()
     if ros_version == 1:
+        if s_sec < 0 or (n and int(events["t"][0]) < 0):
+            # ROS 1 times are unsigned (ROS 2 stores signed seconds)
+            raise ConfigError(f"a ROS 1 bag cannot hold negative times (t = "
+                              f"{min(stamp_us, int(events['t'][0]) if n else 0)} us); shift the "
+                              "events or write a ROS 2 bag, .h5, .npy or text")
         head = (np.array([seq, s_sec, s_nsec, len(fid)], "<u4").tobytes() + fid
                 + np.array([geometry.height, geometry.width, n], "<u4").tobytes())
         body = np.empty(n, dtype=_ROS1_EVENT)

@@ -17,9 +17,12 @@ from typing import Any
 import numpy as np
 
 from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry, empty_events
+from evslip.errors import ConfigError
 
 #: Default number of events per chunk (16 MiB of events).
 DEFAULT_CHUNK_SIZE = 1 << 20
+#: Largest chunk: 64 Mi events (~0.9 GB of buffers); a larger one only fails to allocate.
+MAX_CHUNK_SIZE = 1 << 26
 
 
 class EventStream(ABC):
@@ -29,8 +32,10 @@ class EventStream(ABC):
     format_name: str = "?"
 
     def __init__(self, path: str | os.PathLike[str], *, chunk_size: int = DEFAULT_CHUNK_SIZE) -> None:
-        if not isinstance(chunk_size, (int, np.integer)) or chunk_size <= 0:
-            raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+        if not isinstance(chunk_size, (int, np.integer)) or not 0 < chunk_size <= MAX_CHUNK_SIZE:
+            # (ConfigError is a ValueError too)
+            raise ConfigError(f"chunk_size must be an integer in 1..{MAX_CHUNK_SIZE}, got "
+                              f"{chunk_size!r}")
         self.path = os.fspath(path)
         self.chunk_size = int(chunk_size)
 

@@ -44,7 +44,8 @@ import numpy as np
 
 from evslip.detection.episodes import Episode
 from evslip.detection.windows import WindowCounts
-from evslip.errors import EventFormatError
+from evslip.errors import ConfigError, EventFormatError
+from evslip.io.open import check_target
 from evslip.io.rosbag import WRENCH_DTYPE
 
 FORMAT = "evslip-runlog"
@@ -108,7 +109,12 @@ class RunLogWriter:
                  window_us: int = 0, flush_every_s: float = 0.5, buffer_rows: int = 8192
                  ) -> None:
         self.path = os.fspath(path)
-        self._file = h5py.File(self.path, "w")
+        check_target(self.path)
+        try:
+            self._file = h5py.File(self.path, "w")
+        except OSError as exc:  # a missing folder, no permission, the file open elsewhere
+            raise ConfigError(f"cannot create the run log {self.path}: "
+                              f"{exc.strerror or exc}") from None
         attrs = self._file.attrs
         attrs["format"] = FORMAT
         attrs["version"] = VERSION

@@ -192,6 +192,8 @@ def load_task(path: str | os.PathLike[str]) -> TaskScript:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read task script: {exc.strerror or exc}", path=path) from exc
+    except UnicodeDecodeError:
+        raise ConfigError("not a task script: not UTF-8 text (a TOML file is)", path=path) from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
