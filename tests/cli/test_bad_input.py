@@ -33,6 +33,8 @@ CASES = [
     (["run", "{good}", "--quiet", "--task", "{png}"], "not UTF-8 text"),
     (["convert", "{good}", "{good}/x.npy"], "Not a directory"),
     (["convert", "{neg}", "{out}/n.bag"], "cannot hold negative times"),
+    (["detect", "{good}", "--approach", "edge", "--detector", "fast", "--sampling", "0:0.001"],
+     "labels none"),
 ]
 
 

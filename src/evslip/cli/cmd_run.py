@@ -27,6 +27,11 @@ def _parse_speed(text: str) -> float | None:
     return speed
 
 
+def _last_stage_before_done(pipeline) -> str:
+    names = [c.stage.name for c in pipeline.machine.history if c.stage.name != "DONE"]
+    return names[-1] if names else "IDLE"
+
+
 def _progress_line(pipeline, _step) -> str:
     s = pipeline.summary()
     lat = s["latency"]
@@ -135,13 +140,19 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
         click.echo(json.dumps({"status": report.status, "wall_s": report.wall_s, **s},
                               default=str))
     else:
+        final = "-" if s["force_pct"] is None else f"{s['force_pct']:.2f}"
         click.echo(f"{report.status}: {s['windows']} windows, {s['slip_windows']} slip windows, "
                    f"{s['episodes']} episodes, {s['commands']} commands "
-                   f"(final force {s['force_pct']} %), {s['faults']} faults, "
+                   f"(final force {final} %), {s['faults']} faults, "
                    f"{report.wall_s:.2f} s")
         click.echo(pipeline.latency.summary().describe())
         if log_path:
             click.echo(f"run log: {log_path}")
+    if report.status == "complete" and not any(c.stage == stages.Stage.MONITORING
+                                               for c in pipeline.machine.history):
+        click.echo(f"note: the task never reached MONITORING (the source ended in "
+                   f"{_last_stage_before_done(pipeline)}): nothing was monitored; shorten "
+                   "--sampling-s / --grasp-s or give a longer recording", err=True)
     if report.status == "interrupted":
         raise SystemExit(130)
 
