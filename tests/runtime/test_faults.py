@@ -354,3 +354,24 @@ def test_a_live_session_reports_a_transition_applied_by_a_call_closing_no_window
     assert reasons.count("grasp") == 1
     stages = [c.stage.name for step in seen for c in step.stage_changes]
     assert "GRASPING" in stages and stages[-1] == "DONE"
+
+
+def test_a_failing_step_callback_does_not_stop_the_live_loop():
+    calls = []
+
+    def on_step(step):
+        calls.append(len(step))
+        if len(calls) <= 3:
+            raise RuntimeError("publisher closed")
+
+    ev = slip_recording(seed=2, duration_us=50_000).events
+    src = QueueSource(DAVIS240C, stall_timeout_s=None)
+    p = Pipeline(TaskScript(approach="baseline", sampling_us=5_000, grasp_us=0),
+                 geometry=DAVIS240C)
+    session = LiveSession(p, src, on_step=on_step).start()
+    for k in range(0, len(ev), 500):
+        src.put(ev[k:k + 500])
+    session.stop()
+    assert session.status == "complete" and session.error is None
+    assert session.callback_errors == 3 and "publisher" in str(session.callback_error)
+    assert p.n_events == len(ev) and len(calls) > 3

@@ -237,6 +237,14 @@ class SlipNode:
         self._pub_stage.publish(self._String(data=name))
 
     def _publish(self, step: StepResult) -> None:
+        try:
+            self._publish_step(step)
+        except Exception as exc:  # logged; the session counts it and the loop goes on
+            self.rospy.logerr_throttle(5.0, f"evslip: publishing a step failed: "
+                                            f"{type(exc).__name__}: {exc}")
+            raise
+
+    def _publish_step(self, step: StepResult) -> None:
         rospy = self.rospy
         counts = step.counts
         for change in step.stage_changes:

@@ -116,7 +116,8 @@ class LiveSession:
     on_step:
         Called from the worker thread with every :class:`StepResult` that completed windows or
         holds a command, a stage change, an ended episode or new thresholds (a transition can
-        be applied by a call that closes no window).
+        be applied by a call that closes no window). An exception it raises is counted
+        (:attr:`callback_errors`) and does not stop the loop.
     on_error:
         Called with an exception that stopped the worker (the session is then stopped).
     """
@@ -130,6 +131,9 @@ class LiveSession:
         self.on_error = on_error
         self.lock = threading.Lock()
         self.error: BaseException | None = None
+        #: Exceptions raised by ``on_step`` (the loop goes on): their count and the first one.
+        self.callback_errors = 0
+        self.callback_error: Exception | None = None
         self.status = "running"
         self._thread = threading.Thread(target=self._work, name="evslip-pipeline", daemon=True)
 
@@ -146,12 +150,22 @@ class LiveSession:
                     step = self.pipeline.feed(packet.events, until_us=packet.until_us,
                                               wrench=packet.wrench)
                 if self.on_step is not None and _worth_telling(step):
-                    self.on_step(step)
+                    self._tell(step)
         except BaseException as exc:  # report, then stop: the node must not die silently
             self.error = exc
             self.status = "failed"
             if self.on_error is not None:
                 self.on_error(exc)
+
+    def _tell(self, step: StepResult) -> None:
+        # A failing callback (a publisher at shutdown, a bug in it) must not stop slip control:
+        # it is counted and the first one kept, and the loop goes on.
+        try:
+            self.on_step(step)
+        except Exception as exc:
+            self.callback_errors += 1
+            if self.callback_error is None:
+                self.callback_error = exc
 
     def trigger(self, stage: str) -> int | None:
         """Thread-safe :meth:`Pipeline.trigger` (raises ConfigError when refused)."""
@@ -171,7 +185,7 @@ class LiveSession:
             if not self.pipeline.finished and not self.pipeline.closed:
                 step = self.pipeline.finish()
                 if self.on_step is not None and _worth_telling(step):
-                    self.on_step(step)
+                    self._tell(step)
             if self.status == "running":
                 self.status = "complete"
             return self.pipeline.close(self.status)
