@@ -160,15 +160,18 @@ def test_gripper_failure_is_retried(synthetic, reference):
     assert gripper.accepted == [f for _, f in commands_of(reference)]
 
 
+class DownAfterGrasp(FlakyGripper):
+    """Accepts the grasp, then refuses the next ``fail`` commands (a gripper going down)."""
+
+    def send(self, force_pct: float, t_us: int) -> None:
+        self.calls += 1
+        if 1 < self.calls <= 1 + self.fail:
+            raise GripperError("bus off")
+        self.accepted.append(force_pct)
+
+
 def test_gripper_down_holds_the_last_force_and_reports(synthetic, reference, tmp_path):
     # the grasp goes through; the gripper then refuses the slip command 5 times
-    class DownAfterGrasp(FlakyGripper):
-        def send(self, force_pct, t_us):
-            self.calls += 1
-            if 1 < self.calls <= 1 + self.fail:
-                raise GripperError("bus off")
-            self.accepted.append(force_pct)
-
     gripper = DownAfterGrasp(fail=5)
     log = RunLogWriter(tmp_path / "run.h5", window_us=500)
     p = run_replay(synthetic, TASK, sink=gripper, retries=1, log=log)
@@ -196,13 +199,6 @@ def test_a_long_gripper_outage_is_retried_whatever_the_packet_size(synthetic, re
                                                                     per_packet, offset_us):
     # 12 failed windows (past the 10 after which retries thin out to every 100 windows), then
     # the gripper is back: the command must go through however many windows each feed closes
-    class DownAfterGrasp(FlakyGripper):
-        def send(self, force_pct, t_us):
-            self.calls += 1
-            if 1 < self.calls <= 1 + self.fail:
-                raise GripperError("bus off")
-            self.accepted.append(force_pct)
-
     ev = synthetic.events
     t0 = int(ev["t"][0])
     gripper = DownAfterGrasp(fail=36)  # 12 windows of 3 attempts
