@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
             hint = f" (see '{exc.ctx.command_path} --help')"
         click.echo(f"error: {exc.format_message()}{hint}", err=True)
         return EXIT_USER_ERROR
+    except click.exceptions.ClickException as exc:  # e.g. a file a click.File could not open
+        click.echo(f"error: {exc.format_message()}", err=True)
+        return exc.exit_code
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 1
