@@ -675,10 +675,12 @@ class Pipeline:
                 # leaves at the end of the chunk that reached its time, not a window later).
                 # (The horizon is checked too: a task's start_us can put the origin ahead of
                 # the stream.)
-                origin, hz = state[DK.F_ORIGIN], state[DK.F_HORIZON]
-                ws = origin + state[DK.F_FIRST] * w
-                if origin != _NONE and hz != _NONE and hz >= ws and self._bound <= ws:
-                    self._apply_due(int(ws), changes, thresholds, commands, episodes)
+                # (Nothing to read on the common path: no transition pending.)
+                if self._bound < _INF:
+                    origin, hz = state[DK.F_ORIGIN], state[DK.F_HORIZON]
+                    ws = origin + state[DK.F_FIRST] * w
+                    if origin != _NONE and hz != _NONE and hz >= ws and self._bound <= ws:
+                        self._apply_due(int(ws), changes, thresholds, commands, episodes)
                 break
             t, lab, p, has, horizon = _NO_T, _NO_I8, _NO_I8, False, _NONE
             ws = int(state[DK.F_ORIGIN] + state[DK.F_FIRST] * w)
