@@ -12,6 +12,10 @@ gives), as fast as possible, and the processing time of every window is measured
 - ``ovh``: wall time minus the feature detector's (timed around its ``process``): the
   runtime + detection + control overhead per window.
 
+Rows ``feature/harris x2`` run e-Harris on two threads (``Pipeline(feature_threads=2)``,
+:mod:`evslip.features.threads`): there ``cpu`` is the calling thread's, which spins while it
+waits for the worker, so it is ~ the wall time; the worker keeps the second core busy on top.
+
 Each row is run ``--repeat`` times (default 3) and the minimum of each percentile is printed,
 beside the target p99 < 100 us per window (issue 7, compared with the CPU p99), ``G p50``: the
 p50 of the first runtime (four streaming objects per window, before the fused kernel), and the
@@ -106,6 +110,15 @@ class TimedFeatures:
         self.inner, self.config = inner, inner.config
         self.ns: list[int] = []
 
+    def spare(self):
+        return self.inner.spare()
+
+    def start(self):
+        self.inner.start()
+
+    def close(self):
+        self.inner.close()
+
     def process(self, events):
         t0 = time.perf_counter_ns()
         out = self.inner.process(events)
@@ -113,7 +126,7 @@ class TimedFeatures:
         return out
 
 
-def per_window(ea: EventArray, task: TaskScript) -> dict[str, np.ndarray]:
+def per_window(ea: EventArray, task: TaskScript, threads: int = 1) -> dict[str, np.ndarray]:
     """Wall time, CPU time (thread_time_ns: not counting the time the thread was descheduled)
     and the overhead (wall minus the feature detector) of every monitored window, one window
     per feed call."""
@@ -122,7 +135,7 @@ def per_window(ea: EventArray, task: TaskScript) -> dict[str, np.ndarray]:
         from evslip.features import make_detector
 
         features = TimedFeatures(make_detector(task.detector, preset=task.preset,
-                                               geometry=ea.geometry))
+                                               geometry=ea.geometry, threads=threads))
     pipeline = Pipeline(task, geometry=ea.geometry, feature_detector=features)
     pipeline.warmup()
     packets = list(ReplaySource(ea, window_us=task.window_us))
@@ -142,6 +155,7 @@ def per_window(ea: EventArray, task: TaskScript) -> dict[str, np.ndarray]:
             feat[i] = features.ns.pop()
             features.ns.clear()
     pipeline.finish()
+    pipeline.close()
     gc.unfreeze()
     skip = int(task.sampling_us // task.window_us)
     wall, cpu, feat = wall[skip:] / 1e3, cpu[skip:] / 1e3, feat[skip:] / 1e3
@@ -160,7 +174,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer streams (a smoke run)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per row (the minimum is kept)")
     args = ap.parse_args()
-    rates = [100_000, 200_000, 500_000] if not args.quick else [200_000]
+    rates = [100_000, 200_000, 300_000, 400_000, 500_000] if not args.quick else [200_000]
     streams = [(f"synthetic slip {r // 1000}k ev/s", slipping_marker(r, slip_s=0.5 if args.quick
                                                                      else 1.0), 200_000)
                for r in rates]
@@ -169,8 +183,8 @@ def main() -> None:
         from evslip.io import read_events
 
         streams.append(("real shapes_rotation (DAVIS 240C)", read_events(real), 10_000))
-    detectors = [("feature", "harris", "paper"), ("feature", "arcstar", "paper"),
-                 ("baseline", "harris", "paper")]
+    detectors = [("feature", "harris", "paper", 1), ("feature", "harris", "paper", 2),
+                 ("feature", "arcstar", "paper", 1), ("baseline", "harris", "paper", 1)]
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
           f"(2 cores shared); {args.repeat} runs each, the minimum of each figure")
     header = (f"{'stream':<34}{'approach':<17}{'ev/win':>7}{'wall50':>8}{'wall99':>8}"
@@ -178,17 +192,22 @@ def main() -> None:
               f"{'G p50':>7}{'offline':>8}{'p50/off':>8}")
     print(header)
     print("-" * len(header))
+    offline_us: dict[tuple[str, str, str], float] = {}
     for name, ea, sampling_us in streams:
         duration_s = ea.duration_us * 1e-6
-        for approach, det, preset in detectors:
+        for approach, det, preset, threads in detectors:
             task = TaskScript(approach=approach, detector=det, preset=preset,
                               sampling_us=sampling_us, grasp_us=0, min_force_pct=5.0)
-            runs = [per_window(ea, task) for _ in range(args.repeat)]
+            runs = [per_window(ea, task, threads) for _ in range(args.repeat)]
             fig = {f"{k}{q}": min(float(np.percentile(r[k], q)) for r in runs)
                    for k in ("wall", "cpu", "overhead") for q in (50, 99)}
-            offline = offline_per_window(ea, task)
+            key = (name, approach, det)
+            if key not in offline_us:  # (the same for both thread counts)
+                offline_us[key] = offline_per_window(ea, task)
+            offline = offline_us[key]
             rate = len(ea) / duration_s
             label = approach if approach == "baseline" else f"{approach}/{det}"
+            label += " x2" if threads == 2 else ""
             before = PREVIOUS_P50_US.get((name.split(" (")[0], label), float("nan"))
             print(f"{name:<34}{label:<17}{rate * 500e-6:>7.0f}{fig['wall50']:>8.1f}"
                   f"{fig['wall99']:>8.1f}{fig['cpu50']:>8.1f}{fig['cpu99']:>8.1f}"
@@ -198,13 +217,14 @@ def main() -> None:
     # Real-time replay: latency from each window's end to its result (command) leaving.
     ea = streams[1][1] if len(streams) > 1 else streams[0][1]
     task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
-    for det in ("harris", "arcstar"):
+    for det, threads in (("harris", 1), ("harris", 2), ("arcstar", 1)):
         t = TaskScript(**{**task.to_dict(), "detector": det})
-        pipeline = Pipeline(t, geometry=ea.geometry)
+        pipeline = Pipeline(t, geometry=ea.geometry, feature_threads=threads)
         report = run(ReplaySource(ea, speed=1.0, window_us=500), pipeline)
         s = pipeline.latency.summary()
+        x2 = " x2" if threads == 2 else ""
         print(f"\nreal-time replay ({streams[1][0] if len(streams) > 1 else streams[0][0]}, "
-              f"feature/{det}, speed 1, {report.wall_s:.2f} s): {s.describe()}")
+              f"feature/{det}{x2}, speed 1, {report.wall_s:.2f} s): {s.describe()}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

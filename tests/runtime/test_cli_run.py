@@ -41,6 +41,24 @@ def test_run_a_recording(recording, tmp_path, capsys):
     assert [int(s) for s in got.stages["stage"]] == [1, 2, 3, 4]
 
 
+def test_run_on_two_threads_gives_the_same_run(recording, tmp_path, capsys):
+    runs = []
+    for threads in ("1", "2"):
+        log = tmp_path / f"run{threads}.h5"
+        assert main(["run", str(recording), "--sampling-s", "0.3", "--grasp-s", "0",
+                     "--min-force", "5", "--threads", threads, "--log", str(log), "--json",
+                     "--quiet"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        got = read_runlog(log)
+        runs.append((out["episodes"], out["commands"], got.windows["edge"].tolist(),
+                     got.windows["corner"].tolist(), got.commands["force_pct"].tolist()))
+    assert runs[0] == runs[1] and runs[0][0] == 1
+    assert main(["run", str(recording), "--threads", "3"]) == 2
+    assert "--threads" in capsys.readouterr().err
+    assert main(["run", str(recording), "--threads", "2", "--approach", "baseline"]) == 2
+    assert "uses no feature detector" in capsys.readouterr().err
+
+
 def test_run_refuses_bad_options(recording, capsys):
     assert main(["run", str(recording), "--speed", "fast"]) == 2
     assert "--speed" in capsys.readouterr().err

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from evslip.core import DAVIS240C
 from evslip.errors import ConfigError
 from evslip.io import read_events
 from evslip.runtime.pipeline import Pipeline
@@ -40,12 +41,15 @@ def _check_same(pipeline, log_path, res, commands):
         commands
 
 
-def test_synthetic_slip_same_as_offline(synthetic, tmp_path):
+@pytest.mark.parametrize("threads", [1, 2])
+def test_synthetic_slip_same_as_offline(synthetic, tmp_path, threads):
     res, commands = offline_reference(synthetic, SYN_TASK)
     assert len(res.episodes) == 1 and len(commands) == 2  # the test can fail: a slip is there
     log = RunLogWriter(tmp_path / "run.h5", window_us=500)
-    pipeline = run_replay(synthetic, SYN_TASK, log=log)
+    pipeline = run_replay(synthetic, SYN_TASK, log=log, feature_threads=threads)
+    assert pipeline.features.threads == threads
     pipeline.close()
+    assert pipeline.features._worker is None  # closing the pipeline stops the worker thread
     _check_same(pipeline, tmp_path / "run.h5", res, commands)
     onset = pipeline.commands[1]
     # the force is raised in the window in which the slip was seen
@@ -53,13 +57,14 @@ def test_synthetic_slip_same_as_offline(synthetic, tmp_path):
     assert onset.t_us == onset.window_start_us + 500
 
 
-def test_real_recording_same_as_offline(shared_data, tmp_path):
+@pytest.mark.parametrize("threads", [1, 2])
+def test_real_recording_same_as_offline(shared_data, tmp_path, threads):
     ea = read_events(shared_data / "davis240c" / "shapes_rotation" / "events.txt")
     task = TaskScript(sampling_us=10_000, grasp_us=0, min_force_pct=5.0, max_force_pct=90.0)
     res, commands = offline_reference(ea, task)
     assert len(res.episodes) >= 2
     log = RunLogWriter(tmp_path / "run.h5", window_us=500)
-    pipeline = run_replay(ea, task, log=log)
+    pipeline = run_replay(ea, task, log=log, feature_threads=threads)
     pipeline.close()
     _check_same(pipeline, tmp_path / "run.h5", res, commands)
 
@@ -191,3 +196,17 @@ def test_a_trigger_time_the_stream_has_passed_is_refused(synthetic):
         p.trigger("DONE", t_us=t0 + 100_000)
     later = p.trigger("DONE", t_us=t0 + 400_000)
     assert later >= t0 + 400_000 and p.faults == []
+
+
+def test_feature_threads_need_the_default_feature_detector():
+    from evslip.features import make_detector
+
+    with pytest.raises(ConfigError, match="uses no feature detector"):
+        Pipeline(TaskScript(approach="baseline"), geometry=DAVIS240C, feature_threads=2)
+    with pytest.raises(ConfigError, match="build the one you give"):
+        Pipeline(TaskScript(), geometry=DAVIS240C, feature_threads=2,
+                 feature_detector=make_detector("harris"))
+    with pytest.raises(ConfigError, match="only the harris detector"):
+        Pipeline(TaskScript(detector="arcstar"), geometry=DAVIS240C, feature_threads=2)
+    with pytest.raises(ConfigError, match="threads must be 1 or 2"):
+        Pipeline(TaskScript(), geometry=DAVIS240C, feature_threads=4)

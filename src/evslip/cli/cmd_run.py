@@ -64,6 +64,10 @@ def _progress_line(pipeline, _step) -> str:
               default=None, help="Override the task's approach.")
 @click.option("--detector", type=click.Choice(["harris", "fast", "arcstar"]), default=None,
               help="Override the task's feature detector.")
+@click.option("--threads", type=click.IntRange(1, 2), default=1, show_default=True,
+              help="Threads of the e-Harris detector: 2 shares each chunk with a worker on a "
+                   "second core (same labels, ~1.5x less time per window; that core stays "
+                   "busy while events flow).")
 @click.option("--window-us", type=WINDOW_US, default=None, help="Override the task's window.")
 @click.option("--sampling-s", type=Seconds(), default=None,
               help="Override the noise-sampling duration (seconds from the start).")
@@ -74,8 +78,8 @@ def _progress_line(pipeline, _step) -> str:
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 @click.option("--quiet", is_flag=True, help="No live progress line.")
 def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id, log_path,
-        approach, detector, window_us, sampling_s, grasp_s, min_force, max_force, seed, as_json,
-        quiet):
+        approach, detector, threads, window_us, sampling_s, grasp_s, min_force, max_force, seed,
+        as_json, quiet):
     """Run the three-stage slip-control loop (sample noise, grasp, monitor) on SOURCE.
 
     SOURCE is a recording (any format `evslip info` reads), sim:SCENARIO (the simulator, closed
@@ -120,7 +124,8 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
         log = runlog.RunLogWriter(log_path, task=task.to_dict(), source=src.metadata,
                                   width=src.geometry.width, height=src.geometry.height,
                                   window_us=task.window_us)
-    pipeline = Pipeline(task, geometry=src.geometry, sink=sink, log=log)
+    pipeline = Pipeline(task, geometry=src.geometry, sink=sink, log=log,
+                        feature_threads=threads)
     pipeline.warmup()
     tty = sys.stderr.isatty()
     if not quiet:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from evslip.features._sync import atomic_load, atomic_store, cpu_relax
 from evslip.features.circles import NEVER  # noqa: F401  (re-exported for the tests)
 from evslip.features.harris import FIELD_BIAS, GUESS_CELL_SHIFT
 
@@ -166,24 +167,16 @@ def _age_threshold_from(ages, n, need, fired, q, cq):
     return q
 
 
-@njit(cache=True)
-def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
-                  packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
-                  edge_threshold, has_edge, labels, scores):
-    """e-Harris on one chunk (a record array of ``EVENT_DTYPE``), after checking it
-    (:func:`_first_invalid`, whose triple it returns; ``t_prev``: the previous chunk's last time).
+@njit(cache=True, inline="always")
+def _harris_events(events, n_events, arrival, counter, guess, queue_size, radius, width, height,
+                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                   edge_threshold, has_edge, labels, scores, lo, hi):
+    """The loop of :func:`harris_kernel` over ``events[:n_events]`` (already checked).
 
-    ``arrival[p]`` is the polarity's SAE of arrival counters (``counter[p]`` is the next one),
-    padded by ``radius`` on every side (the padding never fires); ``guess[p, cy, cx]`` is the
-    last age threshold found in the event's cell (``GUESS_CELL_SHIFT``), a search start only.
-    The reference's queue (the ``queue_size`` most recent distinct pixels of the window) is the
-    set of the ``queue_size`` smallest ages ``counter - arrival`` of the window, found by
-    :func:`_age_threshold_from`. The binary patch is
-    differentiated through row tables: ``packed_smooth[mask]`` / ``packed_deriv[mask]`` hold, in
-    8-bit fields, the 5-tap [1,4,6,4,1] / [1,2,0,-2,-1] correlations of a row whose set pixels
-    are the bits of ``mask`` (the derivative biased by +8), so the vertical 5-tap pass works on
-    all output columns of a row at once. Gradients stay integers (12x the reference's
-    normalised Sobel), so the score is ``(a d - b^2 - k (a + d)^2) / 12^4``.
+    Every event updates the SAE; the events ``lo <= i < hi`` are labelled and scored (the
+    others' ``labels`` / ``scores`` are not written). So two threads, each with its own copy of
+    the state and all the events, label the chunk between them exactly as one thread does
+    (:mod:`evslip.features.threads`); the single thread labels ``0..n``.
     """
     side = 2 * radius + 1
     nout = side - 4
@@ -195,10 +188,7 @@ def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, w
     for v in range(nout):
         offset |= np.int64(FIELD_BIAS) << (8 * v)
     scale = 1.0 / (12.0 ** 4)
-    bad, reason, last = _first_invalid(events, width, height, t_prev)
-    if bad >= 0:
-        return bad, reason, last
-    for i in range(events.shape[0]):
+    for i in range(n_events):
         e = events[i]
         ex = np.int64(e.x)
         ey = np.int64(e.y)
@@ -208,6 +198,8 @@ def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, w
         counter[pol] = c + 1
         # the queue update precedes the test: the event is part of its own patch
         sae[ey + radius, ex + radius] = c
+        if i < lo or i >= hi:
+            continue  # the other thread's event: only the SAE update above
         labels[i] = 0
         scores[i] = np.nan
         # reference border: x < r or x > W - r (and the same in y) has no score
@@ -262,7 +254,171 @@ def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, w
             labels[i] = 2
         elif has_edge and score < edge_threshold:
             labels[i] = 1
+
+
+@njit(cache=True)
+def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
+                  packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                  edge_threshold, has_edge, labels, scores):
+    """e-Harris on one chunk (a record array of ``EVENT_DTYPE``), after checking it
+    (:func:`_first_invalid`, whose triple it returns; ``t_prev``: the previous chunk's last time).
+
+    ``arrival[p]`` is the polarity's SAE of arrival counters (``counter[p]`` is the next one),
+    padded by ``radius`` on every side (the padding never fires); ``guess[p, cy, cx]`` is the
+    last age threshold found in the event's cell (``GUESS_CELL_SHIFT``), a search start only.
+    The reference's queue (the ``queue_size`` most recent distinct pixels of the window) is the
+    set of the ``queue_size`` smallest ages ``counter - arrival`` of the window, found by
+    :func:`_age_threshold_from`. The binary patch is
+    differentiated through row tables: ``packed_smooth[mask]`` / ``packed_deriv[mask]`` hold, in
+    8-bit fields, the 5-tap [1,4,6,4,1] / [1,2,0,-2,-1] correlations of a row whose set pixels
+    are the bits of ``mask`` (the derivative biased by +8), so the vertical 5-tap pass works on
+    all output columns of a row at once. Gradients stay integers (12x the reference's
+    normalised Sobel), so the score is ``(a d - b^2 - k (a + d)^2) / 12^4``.
+    """
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last
+    _harris_events(events, events.shape[0], arrival, counter, guess, queue_size, radius, width,
+                   height, packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                   edge_threshold, has_edge, labels, scores, 0, events.shape[0])
     return bad, reason, last
+
+
+# --------------------------------------------------------------------------------------------
+# e-Harris on two threads (evslip.features.threads): a chunk is posted to a worker thread that
+# labels its tail with its own copy of the state while the caller labels the head.
+# --------------------------------------------------------------------------------------------
+#: Slots of the hand-shake array ``ctrl``: the number of the last chunk posted, its size, the
+#: number of the last chunk the worker finished, whether the worker is spinning (1) or parked
+#: (0), a stop request, where the chunk is split (the caller labels ``[0, split)``, the worker
+#: ``[split, size)``) and the caller's share of a chunk in 1/1024.
+CTRL_POSTED, CTRL_SIZE, CTRL_DONE, CTRL_AWAKE, CTRL_STOP, CTRL_SPLIT, CTRL_SHARE = range(7)
+CTRL_SLOTS = 8
+#: Bounds and step of the caller's share (1/1024): it moves one step per chunk towards the
+#: thread that finishes first, so that neither waits long for the other.
+SHARE_MIN, SHARE_MAX, SHARE_STEP = 128, 896, 4
+
+
+@njit(cache=True, nogil=True)
+def harris_post(events, t_prev, width, height, ctrl, buf):
+    """Check the chunk (:func:`_first_invalid`); if it is valid, copy it into the worker's
+    ``buf``, split it and post it. Returns the check's triple and whether the worker was
+    spinning (if not, the caller wakes it; the worker re-reads ``CTRL_POSTED`` after parking, so
+    one of the two always sees the other)."""
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last, True
+    n = events.shape[0]
+    for i in range(n):
+        buf[i] = events[i]
+    ctrl[CTRL_SIZE] = n
+    ctrl[CTRL_SPLIT] = (n * ctrl[CTRL_SHARE] + 512) >> 10
+    atomic_store(ctrl, CTRL_POSTED, ctrl[CTRL_POSTED] + 1)
+    return bad, reason, last, atomic_load(ctrl, CTRL_AWAKE) == 1
+
+
+#: :func:`harris_two` outcomes: both shares done; the worker is parked (it must be woken, then
+#: :func:`harris_own`); the worker did not finish in time (check it, then :func:`harris_wait`).
+TWO_DONE, TWO_PARKED, TWO_LATE = 0, 1, 2
+
+
+@njit(cache=True, nogil=True)
+def harris_two(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
+               packed_smooth, packed_deriv, gauss, harris_k, corner_threshold, edge_threshold,
+               has_edge, labels, scores, ctrl, buf, out_labels, out_scores, max_spins):
+    """A chunk on two threads in one call (the common case): :func:`harris_post`, then, if the
+    worker is spinning, :func:`harris_own`. Returns the check's triple and a ``TWO_*``
+    outcome."""
+    bad, reason, last, awake = harris_post(events, t_prev, width, height, ctrl, buf)
+    if bad >= 0:
+        return bad, reason, last, TWO_DONE
+    if not awake:
+        return bad, reason, last, TWO_PARKED
+    done = harris_own(events, arrival, counter, guess, queue_size, radius, width, height,
+                      packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                      edge_threshold, has_edge, labels, scores, ctrl, out_labels, out_scores,
+                      max_spins)
+    return bad, reason, last, TWO_DONE if done else TWO_LATE
+
+
+@njit(cache=True, nogil=True)
+def harris_wait(ctrl, labels, scores, out_labels, out_scores, max_spins):
+    """Wait (spinning) until the worker finished the posted chunk, then copy its labels and
+    scores (``[split, size)``) into ``labels`` / ``scores``. False if it did not finish within
+    ``max_spins``."""
+    posted = ctrl[CTRL_POSTED]
+    k = 0
+    while atomic_load(ctrl, CTRL_DONE) != posted:
+        k += 1
+        if k > max_spins:
+            return False
+        cpu_relax()
+    for i in range(ctrl[CTRL_SPLIT], ctrl[CTRL_SIZE]):
+        labels[i] = out_labels[i]
+        scores[i] = out_scores[i]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def harris_own(events, arrival, counter, guess, queue_size, radius, width, height,
+               packed_smooth, packed_deriv, gauss, harris_k, corner_threshold, edge_threshold,
+               has_edge, labels, scores, ctrl, out_labels, out_scores, max_spins):
+    """The caller's share of a posted chunk (its head, with its own state), a step of the
+    share towards balance, then :func:`harris_wait`."""
+    n = events.shape[0]
+    _harris_events(events, n, arrival, counter, guess, queue_size, radius, width, height,
+                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                   edge_threshold, has_edge, labels, scores, 0, ctrl[CTRL_SPLIT])
+    share = ctrl[CTRL_SHARE]
+    if atomic_load(ctrl, CTRL_DONE) == ctrl[CTRL_POSTED]:
+        share = max(SHARE_MIN, share - SHARE_STEP)  # the worker was first: give it more
+    else:
+        share = min(SHARE_MAX, share + SHARE_STEP)
+    ctrl[CTRL_SHARE] = share
+    return harris_wait(ctrl, labels, scores, out_labels, out_scores, max_spins)
+
+
+@njit(cache=True, nogil=True)
+def harris_worker(ctrl, buf, out_labels, out_scores, arrival, counter, guess, queue_size,
+                  radius, width, height, packed_smooth, packed_deriv, gauss, harris_k,
+                  corner_threshold, edge_threshold, has_edge, spin_limit):
+    """The worker thread's loop: label the tail of every posted chunk (its own state),
+    spinning between chunks. Returns 0 after ``spin_limit`` idle spins (parked: the thread
+    sleeps until woken) or 1 when asked to stop."""
+    atomic_store(ctrl, CTRL_AWAKE, 1)
+    done = atomic_load(ctrl, CTRL_DONE)
+    idle = 0
+    while True:
+        posted = atomic_load(ctrl, CTRL_POSTED)
+        if posted == done:
+            if atomic_load(ctrl, CTRL_STOP) != 0:
+                return 1
+            idle += 1
+            if idle > spin_limit:
+                atomic_store(ctrl, CTRL_AWAKE, 0)
+                if atomic_load(ctrl, CTRL_POSTED) == done:
+                    return 0
+                atomic_store(ctrl, CTRL_AWAKE, 1)  # a chunk came in meanwhile
+                idle = 0
+            cpu_relax()
+            continue
+        idle = 0
+        n = ctrl[CTRL_SIZE]
+        _harris_events(buf, n, arrival, counter, guess, queue_size, radius, width, height,
+                       packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                       edge_threshold, has_edge, out_labels, out_scores, ctrl[CTRL_SPLIT], n)
+        done = posted
+        atomic_store(ctrl, CTRL_DONE, done)
+
+
+@njit(cache=True, nogil=True)
+def spin_rate(ctrl, spins):
+    """``spins`` idle spins of :func:`harris_worker` (for its calibration in time)."""
+    s = 0
+    for _ in range(spins):
+        s += atomic_load(ctrl, CTRL_POSTED) == -1
+        cpu_relax()
+    return s
 
 
 # --------------------------------------------------------------------------------------------
@@ -517,3 +673,10 @@ def arcstar_kernel(events, t_prev, sae, sae_latest, width, height, filter_us, bo
         if _arc_valid(buf, newest, low, _N_LARGE, large_min, large_max):
             labels[i] = 2
     return bad, reason, last
+
+
+@njit(cache=True)
+def first_invalid(events, width, height, t_prev):
+    """:func:`_first_invalid` as a kernel of its own (a chunk labelled in pieces is checked
+    whole first)."""
+    return _first_invalid(events, width, height, t_prev)

@@ -44,6 +44,8 @@ class FeatureDetector(ABC):
     config_type: type | None = None
     #: The parameters used when none are given.
     default_config: Any = None
+    #: Threads labelling a chunk (only e-Harris offers 2).
+    threads: int = 1
 
     def __init__(self, config: Any = None, geometry: SensorGeometry = DAVIS240C) -> None:
         if config is None:
@@ -135,6 +137,16 @@ class FeatureDetector(ABC):
         self._t_last = last
         self.events_seen += n
         return labels, scores
+
+    def spare(self) -> FeatureDetector:
+        """A fresh detector with the same settings (config, geometry and the like)."""
+        return type(self)(self._config, self._geometry)
+
+    def start(self) -> None:  # noqa: B027 (an optional hook)
+        """Get ready for a stream (a detector with a worker thread starts it): nothing here."""
+
+    def close(self) -> None:  # noqa: B027 (an optional hook)
+        """Release threads and the like (a later chunk gets them back): nothing here."""
 
     def __getstate__(self) -> dict[str, Any]:
         # copies and pickles get their own kernel call (the bound one holds this object's

@@ -20,7 +20,8 @@ DETECTORS = {
 
 
 def make_detector(name: str, *, preset: str | None = None,
-                  geometry: SensorGeometry = DAVIS240C, **overrides) -> FeatureDetector:
+                  geometry: SensorGeometry = DAVIS240C, threads: int = 1,
+                  **overrides) -> FeatureDetector:
     """Build the detector ``name`` ("harris", "fast", "arcstar") from a preset.
 
     Parameters
@@ -32,6 +33,8 @@ def make_detector(name: str, *, preset: str | None = None,
         fast, ``reference`` for arcstar). Every detector has ``paper`` (what the paper used).
     geometry:
         Sensor size.
+    threads:
+        1, or 2 for e-Harris on two threads (:mod:`evslip.features.threads`).
     **overrides:
         Config fields to change, e.g. ``corner_threshold=12.0``.
 
@@ -60,4 +63,9 @@ def make_detector(name: str, *, preset: str | None = None,
             raise ConfigError(f"{type(config).__name__} has no parameter {', '.join(unknown)}; "
                               f"parameters: {sorted(fields)}")
         config = dataclasses.replace(config, **overrides)
-    return cls(config, geometry)
+    if threads == 1:
+        return cls(config, geometry)
+    if cls is not HarrisDetector:
+        raise ConfigError(f"threads={threads!r}: only the harris detector runs on more than "
+                          f"one thread ({name} takes 1)")
+    return cls(config, geometry, threads=threads)

@@ -155,7 +155,21 @@ class HarrisDetector(FeatureDetector):
     emits_edges = True
 
     def __init__(self, config: HarrisConfig | None = None,
-                 geometry: SensorGeometry = DAVIS240C) -> None:
+                 geometry: SensorGeometry = DAVIS240C, *, threads: int = 1,
+                 spin_us: float = 2000.0) -> None:
+        if (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
+                or threads not in (1, 2)):
+            raise ConfigError(f"threads must be 1 or 2, got {threads!r}")
+        if not (isinstance(spin_us, (int, float)) and not isinstance(spin_us, bool)
+                and math.isfinite(spin_us)
+                and 0 < spin_us <= 1e6):
+            raise ConfigError(f"spin_us must be in (0, 1e6], got {spin_us!r}")
+        #: 1, or 2: the caller and a worker thread share the labelling of each chunk
+        #: (:mod:`evslip.features.threads`); same labels and scores.
+        self.threads = int(threads)
+        #: With 2 threads: how long the worker spins for the next chunk before it sleeps.
+        self.spin_us = float(spin_us)
+        self._worker = None
         super().__init__(config, geometry)
         config = self._config
         self._smooth, self._deriv = packed_row_tables(config.patch_size)
@@ -165,7 +179,7 @@ class HarrisDetector(FeatureDetector):
     def _new_state(self) -> dict[str, np.ndarray]:
         r = self._config.radius
         h, w = self._geometry.shape
-        return {
+        state = {
             # arrival order of the newest event per pixel and polarity, padded by r
             "arrival": np.full((2, h + 2 * r, w + 2 * r), NEVER, dtype=np.int64),
             "counter": np.zeros(2, dtype=np.int64),  # next arrival number per polarity
@@ -173,6 +187,9 @@ class HarrisDetector(FeatureDetector):
             "guess": np.zeros((2, (h >> GUESS_CELL_SHIFT) + 1, (w >> GUESS_CELL_SHIFT) + 1),
                               dtype=np.int64),
         }
+        if self.threads == 2:  # the worker thread's copy (its labels come from it)
+            state.update({f"{k}_1": v.copy() for k, v in state.items()})
+        return state
 
     def _bind(self):
         from evslip.features._kernels import harris_kernel
@@ -180,12 +197,50 @@ class HarrisDetector(FeatureDetector):
         cfg = self._config
         has_edge = cfg.edge_threshold is not None
         st = self.state
-        args = (st["arrival"], st["counter"], st["guess"], cfg.queue_size, cfg.radius,
-                self._geometry.width, self._geometry.height, self._smooth, self._deriv,
-                self._gauss, float(cfg.harris_k), float(cfg.corner_threshold),
-                float(cfg.edge_threshold) if has_edge else 0.0, has_edge)
+        params = (cfg.queue_size, cfg.radius, self._geometry.width, self._geometry.height,
+                  self._smooth, self._deriv, self._gauss, float(cfg.harris_k),
+                  float(cfg.corner_threshold),
+                  float(cfg.edge_threshold) if has_edge else 0.0, has_edge)
+        args = (st["arrival"], st["counter"], st["guess"]) + params
+        if self.threads == 1:
+            def run(events, t_prev, labels, scores):
+                return harris_kernel(events, t_prev, *args, labels, scores)
 
-        def run(events, t_prev, labels, scores):
-            return harris_kernel(events, t_prev, *args, labels, scores)
+            return run
+        from evslip.features.threads import HarrisWorker
 
-        return run
+        self.close()  # a worker bound to a previous state
+        worker = HarrisWorker(args, (st["arrival_1"], st["counter_1"], st["guess_1"]) + params,
+                              self._geometry.width, self._geometry.height, self.spin_us)
+        self._worker = worker
+        return worker.process
+
+    def start(self) -> None:
+        """With 2 threads: start the worker thread now (it spins, waiting for chunks) rather
+        than on the first chunk. Nothing with 1."""
+        if self.threads == 2:
+            if self._bound is None or self._bound_to is not self.state:
+                self._bound = self._bind()
+                self._bound_to = self.state
+            self._worker.start()
+
+    def close(self) -> None:
+        """Stop the worker thread, if any (a later chunk starts a new one)."""
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            worker.close()
+            self._bound = None
+
+    def spare(self) -> HarrisDetector:
+        """A fresh detector with the same config, geometry and threads."""
+        return HarrisDetector(self._config, self._geometry, threads=self.threads,
+                              spin_us=self.spin_us)
+
+    def __getstate__(self):
+        state = super().__getstate__()
+        state["_worker"] = None  # a copy starts its own thread
+        return state
+
+    def __repr__(self) -> str:
+        extra = f", threads={self.threads}" if self.threads != 1 else ""
+        return f"{type(self).__name__}({self._config!r}, geometry={self._geometry}{extra})"

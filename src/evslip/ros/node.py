@@ -24,7 +24,8 @@ Parameters (private)
     ``grasp_us``, ``monitoring_us`` (-1 = wait for a service), ``min_force_pct``,
     ``max_force_pct``, ``gripper`` (``none``, ``topic``, ``baxter``), ``gripper_topic``,
     ``baxter_side``, ``baxter_hardware_id`` (-1 = read it), ``log`` (run-log path, "" = none),
-    ``width``/``height`` (0 = from the messages), ``stall_timeout_s``, ``retries``.
+    ``width``/``height`` (0 = from the messages), ``stall_timeout_s``, ``retries``,
+    ``feature_threads`` (1, or 2: e-Harris on a second core).
 
 Run it with the venv's Python (``evslip-ros``, or ``python -m evslip.ros.node``): it appends
 Debian's ``/usr/lib/python3/dist-packages`` to ``sys.path`` to find rospy (see
@@ -138,6 +139,7 @@ class SlipNode:
         self.log_path = get("log", "")
         self.stall_timeout_s = float(get("stall_timeout_s", 0.05))
         self.retries = int(get("retries", 2))
+        self.feature_threads = int(get("feature_threads", 1))
 
         trigger = trigger_service_class()
         self._trigger_cls = trigger
@@ -169,7 +171,7 @@ class SlipNode:
                                       width=geometry.width, height=geometry.height,
                                       window_us=self.task.window_us)
         pipeline = Pipeline(self.task, geometry=geometry, sink=self.sink, log=log,
-                            retries=self.retries)
+                            retries=self.retries, feature_threads=self.feature_threads)
         pipeline.warmup()
         realtime_gc()
         source = QueueSource(geometry, stall_timeout_s=self.stall_timeout_s,

@@ -238,8 +238,8 @@ class Pipeline:
     safety:
         The safety unit (default ``SafetyUnit(task.min_force_pct, task.max_force_pct)``).
     feature_detector:
-        Default ``make_detector(task.detector, preset=task.preset, geometry=geometry)`` when the
-        approach needs features.
+        Default ``make_detector(task.detector, preset=task.preset, geometry=geometry,
+        threads=feature_threads)`` when the approach needs features.
     log:
         A :class:`~evslip.runtime.runlog.RunLogWriter` (or ``None``).
     clock:
@@ -249,14 +249,18 @@ class Pipeline:
         Immediate re-sends of a failed gripper command.
     on_backwards:
         ``"drop"`` or ``"error"`` (see the module docstring).
+    feature_threads:
+        Threads of the default feature detector: 2 runs e-Harris on the caller and a worker
+        thread, same labels, ~1.6x less time per window, a second core kept busy while the
+        stream flows (:mod:`evslip.features.threads`). Only for ``harris``.
     """
 
     def __init__(self, task: TaskScript, *, geometry: SensorGeometry,
                  sink: GripperSink | None = None, controller: Any = None, safety: Any = None,
                  feature_detector: Any = None, log: RunLogWriter | None = None,
                  clock: Callable[[int], int] | None = None, retries: int = 2,
-                 on_backwards: str = "drop", min_sampling_windows: int = MIN_SAMPLING_WINDOWS
-                 ) -> None:
+                 on_backwards: str = "drop", min_sampling_windows: int = MIN_SAMPLING_WINDOWS,
+                 feature_threads: int = 1) -> None:
         if not isinstance(task, TaskScript):
             raise ConfigError(f"task must be a TaskScript, got {type(task).__name__}")
         if on_backwards not in BACKWARDS_POLICIES:
@@ -270,10 +274,18 @@ class Pipeline:
         self.controller = controller if controller is not None else _default_controller(task)
         self.safety = safety if safety is not None else _default_safety(task)
         self.uses_features = task.approach in NEEDS_FEATURES
+        if feature_threads != 1:
+            if not self.uses_features:
+                raise ConfigError(f"feature_threads={feature_threads!r}: the {task.approach!r} "
+                                  "approach uses no feature detector")
+            if feature_detector is not None:
+                raise ConfigError("feature_threads is for the default feature detector; build "
+                                  "the one you give with threads=...")
         if feature_detector is None and self.uses_features:
             from evslip.features import make_detector
 
-            feature_detector = make_detector(task.detector, preset=task.preset, geometry=geometry)
+            feature_detector = make_detector(task.detector, preset=task.preset, geometry=geometry,
+                                             threads=feature_threads)
         self.features = feature_detector
         self.log = log
         self.clock = clock
@@ -337,8 +349,12 @@ class Pipeline:
                       self.geometry.height, np.empty(n, dtype=np.bool_))
         labels = None
         if self.features is not None:
-            spare = type(self.features)(self.features.config, self.geometry)
+            spare_of = getattr(self.features, "spare", None)
+            spare = (spare_of() if spare_of is not None
+                     else type(self.features)(self.features.config, self.geometry))
             labels = spare.process(ev)[0]
+            getattr(spare, "close", lambda: None)()
+            getattr(self.features, "start", lambda: None)()  # a worker thread, if it has one
         from evslip.detection.fused import warm_up
 
         warm_up()
@@ -875,6 +891,7 @@ class Pipeline:
         summary = self.summary()
         if not self.closed:
             self.closed = True
+            getattr(self.features, "close", lambda: None)()  # its worker thread, if any
             if self.log is not None:
                 self.log.close(status=status, summary=summary)
             try:

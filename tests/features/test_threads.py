@@ -1,0 +1,228 @@
+"""e-Harris on two threads: the same labels and scores as one thread, whatever happens to the
+worker (parking, resets, copies, a fork, a bad chunk, a chunk larger than its buffer)."""
+
+from __future__ import annotations
+
+import copy
+import gc
+import multiprocessing
+import pickle
+import threading
+import time
+
+import numpy as np
+import pytest
+from numba import njit
+
+from evslip.core import SensorGeometry
+from evslip.errors import ConfigError, EventFormatError
+from evslip.features import HARRIS_PRESETS, HarrisDetector, make_detector
+from evslip.features import threads as threads_mod
+from evslip.features._kernels import CTRL_AWAKE, CTRL_SHARE, SHARE_MAX, SHARE_MIN
+from evslip.features._sync import atomic_load, atomic_store, cpu_relax
+
+from .helpers import load_sequence, random_stream
+
+GEOMETRY = SensorGeometry(40, 30)
+
+
+def chunks_of(events, rng, max_size=300):
+    out, i = [], 0
+    while i < len(events):
+        n = int(rng.integers(0, max_size + 1))
+        out.append(events[i:i + n])
+        i += n
+    return out
+
+
+def run_chunks(det, chunks):
+    parts = [det.process(c) for c in chunks]
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def assert_identical(a, b):
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])  # bit for bit (NaN where no score)
+
+
+@pytest.fixture
+def stream():
+    return random_stream(np.random.default_rng(7), 20_000, 40, 30)
+
+
+@pytest.mark.parametrize("preset", ["paper", "rpg"])
+def test_two_threads_label_as_one(stream, preset):
+    one = HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY).process(stream)
+    det = HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY, threads=2)
+    two = run_chunks(det, chunks_of(stream, np.random.default_rng(1)))
+    assert_identical(two, one)
+    assert (~np.isnan(one[1])).sum() > 5000 and (one[0] == 2).any()
+    assert (one[0] == 1).any() == (preset == "paper")  # rpg has no edge class
+    # both copies took every event; the split moved, within its bounds
+    np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
+    np.testing.assert_array_equal(det.state["counter"], det.state["counter_1"])
+    share = det._worker.ctrl[CTRL_SHARE]
+    assert SHARE_MIN <= share <= SHARE_MAX and share != 512
+    det.close()
+
+
+def test_real_sequence_in_window_chunks(shared_data):
+    events = load_sequence(shared_data, "shapes_rotation", 60_000)
+    one = HarrisDetector().process(events)
+    det = HarrisDetector(threads=2)
+    edges = np.searchsorted(events["t"], np.arange(events["t"][0], events["t"][-1] + 500, 500))
+    two = run_chunks(det, [events[a:b] for a, b in zip(edges[:-1], edges[1:], strict=True)] + [events[:0]])
+    assert_identical(two, one)
+    det.close()
+
+
+def test_parked_worker_is_woken(stream):
+    one = HarrisDetector(geometry=GEOMETRY).process(stream)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2, spin_us=1.0)
+    parked = 0
+    parts = []
+    for c in chunks_of(stream, np.random.default_rng(2), 2000):
+        time.sleep(0.002)  # far longer than spin_us: the worker parks between chunks
+        parked += det._worker is not None and det._worker.ctrl[CTRL_AWAKE] == 0
+        parts.append(det.process(c))
+    assert parked >= 5
+    assert_identical((np.concatenate([p[0] for p in parts]),
+                      np.concatenate([p[1] for p in parts])), one)
+    det.close()
+
+
+def test_chunk_larger_than_the_buffer(stream, monkeypatch):
+    monkeypatch.setattr(threads_mod, "CAPACITY", 777)
+    one = HarrisDetector(geometry=GEOMETRY).process(stream)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    assert_identical(run_chunks(det, [stream[:5000], stream[5000:]]), one)
+    assert det._worker.buf.shape[0] == 777
+    det.close()
+
+
+def test_bad_chunk_changes_nothing(stream, monkeypatch):
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det.process(stream[:3000])
+    before = {k: v.copy() for k, v in det.state.items()}
+    bad = stream[3000:4000].copy()
+    bad["x"][500] = 40  # outside the sensor
+    with pytest.raises(EventFormatError, match="event 500"):
+        det.process(bad)
+    monkeypatch.setattr(threads_mod, "CAPACITY", 300)  # a new worker: pieces of 300
+    det.reset()
+    det.process(stream[:3000])
+    with pytest.raises(EventFormatError, match="event 500"):
+        det.process(bad)  # the bad event is in the second piece: no piece was labelled
+    for k, v in det.state.items():
+        if not k.startswith("guess"):
+            np.testing.assert_array_equal(v, before[k])
+    rest = det.process(stream[3000:])
+    assert_identical(rest, tuple(a[3000:] for a in HarrisDetector(geometry=GEOMETRY)
+                                 .process(stream)))
+    det.close()
+
+
+def test_reset_copy_pickle(stream):
+    one = HarrisDetector(geometry=GEOMETRY).process(stream)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det.process(stream[:100])
+    det.reset()
+    first = det.process(stream[:8000])
+    clone = copy.deepcopy(det)
+    revived = pickle.loads(pickle.dumps(det))
+    assert clone._worker is None and clone.threads == 2 and "threads=2" in repr(clone)
+    for d in (det, clone, revived):
+        rest = d.process(stream[8000:])
+        assert_identical((np.concatenate([first[0], rest[0]]),
+                          np.concatenate([first[1], rest[1]])), one)
+    assert clone._worker is not det._worker
+    for d in (det, clone, revived):
+        d.close()
+
+
+def test_close_and_garbage_collection_stop_the_thread(stream):
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det.start()
+    worker = det._worker
+    thread = worker._thread[0]
+    assert thread.is_alive() and worker.running
+    det.close()
+    assert not thread.is_alive() and det._worker is None
+    det.process(stream[:100])  # a later chunk starts a new worker
+    thread = det._worker._thread[0]
+    assert thread.is_alive()
+    del det, worker
+    gc.collect()
+    thread.join(2.0)
+    assert not thread.is_alive()
+
+
+def _label_in_child(det, events, queue):
+    queue.put(det.process(events))
+
+
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork")
+def test_forked_child_gets_its_own_worker(stream):
+    one = HarrisDetector(geometry=GEOMETRY).process(stream)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det.process(stream[:10_000])
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_label_in_child, args=(det, stream[10_000:], queue))
+    child.start()
+    labels, scores = queue.get(timeout=60)
+    child.join(30)
+    assert child.exitcode == 0
+    assert_identical((labels, scores), tuple(a[10_000:] for a in one))
+    assert_identical(det.process(stream[10_000:]), tuple(a[10_000:] for a in one))
+    det.close()
+
+
+@pytest.mark.parametrize("bad", [0, 3, True, 2.0, "2"])
+def test_threads_must_be_one_or_two(bad):
+    with pytest.raises(ConfigError, match="threads must be 1 or 2"):
+        HarrisDetector(threads=bad)
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), 2e6, True])
+def test_spin_us_checked(bad):
+    with pytest.raises(ConfigError, match="spin_us"):
+        HarrisDetector(threads=2, spin_us=bad)
+
+
+def test_make_detector_threads():
+    assert make_detector("harris", threads=2).threads == 2
+    assert make_detector("harris").threads == 1
+    with pytest.raises(ConfigError, match="only the harris detector"):
+        make_detector("arcstar", threads=2)
+
+
+def test_one_event_chunks_and_the_spare(stream):
+    one = HarrisDetector(geometry=GEOMETRY).process(stream[:3000])
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    assert_identical(run_chunks(det, [stream[i:i + 1] for i in range(3000)]), one)
+    spare = det.spare()
+    assert spare.threads == 2 and spare.spin_us == det.spin_us and spare._worker is None
+    det.close()
+
+
+# -- the atomics under the hand-shake --------------------------------------------------------
+@njit(nogil=True)
+def _ping_pong(ctrl, me, rounds):
+    # two threads take turns: each waits for its turn in ctrl[0], bumps ctrl[1], passes on
+    for _ in range(rounds):
+        while atomic_load(ctrl, 0) != me:
+            cpu_relax()
+        ctrl[1] += 1  # a plain store, published by the atomic store after it
+        atomic_store(ctrl, 0, 1 - me)
+    return 0
+
+
+def test_atomics_hand_over_between_threads():
+    ctrl = np.zeros(2, dtype=np.int64)
+    _ping_pong(ctrl, 0, 0)  # compile
+    other = threading.Thread(target=_ping_pong, args=(ctrl, 1, 20_000))
+    other.start()
+    _ping_pong(ctrl, 0, 20_000)
+    other.join(30)
+    assert ctrl[1] == 40_000 and ctrl[0] == 0
