@@ -119,6 +119,12 @@ class TimedFeatures:
     def close(self):
         self.inner.close()
 
+    def label(self, events):
+        t0 = time.perf_counter_ns()
+        out = self.inner.label(events)
+        self.ns.append(time.perf_counter_ns() - t0)
+        return out
+
     def process(self, events):
         t0 = time.perf_counter_ns()
         out = self.inner.process(events)

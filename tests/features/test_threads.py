@@ -226,3 +226,27 @@ def test_atomics_hand_over_between_threads():
     _ping_pong(ctrl, 0, 20_000)
     other.join(30)
     assert ctrl[1] == 40_000 and ctrl[0] == 0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_label_is_process_without_the_checks(stream, threads):
+    one = HarrisDetector(geometry=GEOMETRY).process(stream)[0]
+    det = HarrisDetector(geometry=GEOMETRY, threads=threads)
+    got = []
+    for c in chunks_of(stream, np.random.default_rng(4), 3000):  # grows the reused buffer
+        got.append(det.label(c).copy())
+    np.testing.assert_array_equal(np.concatenate(got), one)
+    bad = stream[:10].copy()
+    with pytest.raises(EventFormatError, match="event 0"):
+        det.label(bad)  # older than the stream's last event
+    det.close()
+
+
+@pytest.mark.parametrize("name", ["fast", "arcstar"])
+def test_label_of_the_circle_detectors(stream, name):
+    # their kernels write corners only: the reused labels must be cleared between chunks
+    one = make_detector(name, geometry=GEOMETRY).process(stream)[0]
+    assert (one == 2).sum() > 20
+    det = make_detector(name, geometry=GEOMETRY)
+    got = [det.label(c).copy() for c in chunks_of(stream, np.random.default_rng(5), 500)]
+    np.testing.assert_array_equal(np.concatenate(got), one)

@@ -79,6 +79,8 @@ class FeatureDetector(ABC):
         self._bound_to: dict[str, np.ndarray] | None = None
         self._t_last = np.iinfo(np.int64).min
         self.events_seen = 0
+        self._label_buf = np.zeros(1024, dtype=np.int8)  # label()'s reused output
+        self._score_buf = np.empty(1024)
 
     def process(self, events: EventArray | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Label a chunk of events, continuing from the previous chunks.
@@ -129,14 +131,48 @@ class FeatureDetector(ABC):
             self._bound_to = self.state
         bad, reason, last = self._bound(events, self._t_last, labels, scores)
         if bad >= 0:
-            e = events[bad]
-            what = _REASONS[reason].format(geometry=self._geometry)
-            raise EventFormatError(
-                f"event {bad} of the chunk (t={int(e['t'])} us, x={int(e['x'])}, y={int(e['y'])}, "
-                f"p={int(e['p'])}) {what}")
+            self._refuse(events, bad, reason)
         self._t_last = last
         self.events_seen += n
         return labels, scores
+
+    def label(self, events: np.ndarray) -> np.ndarray:
+        """:meth:`process` for the online loop: the labels only, in an array the next call
+        reuses, without process's argument checks.
+
+        ``events`` must be a 1-D structured array of ``EVENT_DTYPE`` (the caller checked);
+        its events are checked as by :meth:`process` (an invalid one raises
+        :class:`~evslip.errors.EventFormatError` and changes nothing). Saves the two array
+        allocations and the checks of a call (~2 us of a 500 us window's budget).
+        """
+        n = events.shape[0]
+        if n > self._label_buf.shape[0]:
+            self._label_buf = np.zeros(max(n, 2 * self._label_buf.shape[0]), dtype=np.int8)
+            self._score_buf = np.empty(self._label_buf.shape[0])
+        labels = self._label_buf[:n]
+        if n == 0:
+            return labels
+        labels.fill(0)
+        flags = events.flags
+        if not (flags.c_contiguous and flags.writeable):
+            events = np.array(events, order="C")  # (see process)
+        if self._bound is None or self._bound_to is not self.state:
+            self._bound = (self._run_checked if type(self)._run is not FeatureDetector._run
+                           else self._bind())
+            self._bound_to = self.state
+        bad, reason, last = self._bound(events, self._t_last, labels, self._score_buf[:n])
+        if bad >= 0:
+            self._refuse(events, bad, reason)
+        self._t_last = last
+        self.events_seen += n
+        return labels
+
+    def _refuse(self, events: np.ndarray, bad: int, reason: int) -> None:
+        e = events[bad]
+        what = _REASONS[reason].format(geometry=self._geometry)
+        raise EventFormatError(
+            f"event {bad} of the chunk (t={int(e['t'])} us, x={int(e['x'])}, y={int(e['y'])}, "
+            f"p={int(e['p'])}) {what}")
 
     def spare(self) -> FeatureDetector:
         """A fresh detector with the same settings (config, geometry and the like)."""

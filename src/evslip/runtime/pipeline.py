@@ -287,6 +287,8 @@ class Pipeline:
             feature_detector = make_detector(task.detector, preset=task.preset, geometry=geometry,
                                              threads=feature_threads)
         self.features = feature_detector
+        # FeatureDetector.label: process() without its argument checks and allocations
+        self._label = getattr(feature_detector, "label", None)
         self.log = log
         self.clock = clock
         self.retries = retries
@@ -471,9 +473,12 @@ class Pipeline:
         if events.size:
             t, p = events["t"], events["p"]
             if self.uses_features:
-                lab, has = self.features.process(events)[0], True
-                if lab.dtype != np.int8:
-                    lab = lab.astype(np.int8)
+                if self._label is not None:
+                    lab, has = self._label(events), True  # (valid until the next chunk)
+                else:
+                    lab, has = self.features.process(events)[0], True
+                    if lab.dtype != np.int8:
+                        lab = lab.astype(np.int8)
             else:
                 lab, has = _NO_I8, False
             self.n_events += events.size
