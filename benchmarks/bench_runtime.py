@@ -119,9 +119,13 @@ class TimedFeatures:
     def close(self):
         self.inner.close()
 
-    def label(self, events):
+    @property
+    def t_last(self):
+        return self.inner.t_last
+
+    def label(self, events, t_floor=None):
         t0 = time.perf_counter_ns()
-        out = self.inner.label(events)
+        out = self.inner.label(events, t_floor)
         self.ns.append(time.perf_counter_ns() - t0)
         return out
 

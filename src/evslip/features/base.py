@@ -136,13 +136,19 @@ class FeatureDetector(ABC):
         self.events_seen += n
         return labels, scores
 
-    def label(self, events: np.ndarray) -> np.ndarray:
+    @property
+    def t_last(self) -> int:
+        """Time of the newest event seen (the int64 minimum before the first)."""
+        return int(self._t_last)
+
+    def label(self, events: np.ndarray, t_floor: int | None = None) -> np.ndarray:
         """:meth:`process` for the online loop: the labels only, in an array the next call
         reuses, without process's argument checks.
 
         ``events`` must be a 1-D structured array of ``EVENT_DTYPE`` (the caller checked);
-        its events are checked as by :meth:`process` (an invalid one raises
-        :class:`~evslip.errors.EventFormatError` and changes nothing). Saves the two array
+        its events are checked as by :meth:`process`, and none may be older than ``t_floor``
+        either (the caller's own floor: one check for both). An invalid one raises
+        :class:`~evslip.errors.EventFormatError` and changes nothing. Saves the two array
         allocations and the checks of a call (~2 us of a 500 us window's budget).
         """
         n = events.shape[0]
@@ -160,7 +166,8 @@ class FeatureDetector(ABC):
             self._bound = (self._run_checked if type(self)._run is not FeatureDetector._run
                            else self._bind())
             self._bound_to = self.state
-        bad, reason, last = self._bound(events, self._t_last, labels, self._score_buf[:n])
+        t_prev = self._t_last if t_floor is None or t_floor < self._t_last else t_floor
+        bad, reason, last = self._bound(events, t_prev, labels, self._score_buf[:n])
         if bad >= 0:
             self._refuse(events, bad, reason)
         self._t_last = last

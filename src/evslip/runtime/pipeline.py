@@ -61,7 +61,7 @@ from evslip.detection.detectors import NEEDS_FEATURES
 from evslip.detection.episodes import Episode
 from evslip.detection.fused import COUNT, JUDGE, SAMPLE, FusedWindowDetector
 from evslip.detection.windows import WindowCounts
-from evslip.errors import ConfigError, DetectionError, GripperError, SourceError
+from evslip.errors import ConfigError, DetectionError, EventFormatError, GripperError, SourceError
 from evslip.runtime import _kernels as K
 from evslip.runtime.latency import LatencyRecorder, LatencySummary
 from evslip.runtime.runlog import (
@@ -288,7 +288,8 @@ class Pipeline:
                                              threads=feature_threads)
         self.features = feature_detector
         # FeatureDetector.label: process() without its argument checks and allocations
-        self._label = getattr(feature_detector, "label", None)
+        self._label = (feature_detector.label if hasattr(feature_detector, "label")
+                       and hasattr(feature_detector, "t_last") else None)
         self.log = log
         self.clock = clock
         self.retries = retries
@@ -469,12 +470,18 @@ class Pipeline:
         start_ns = time.perf_counter_ns()
         if wrench is not None and self.log is not None and len(wrench):
             self.log.append("wrench", wrench)
-        events = self._accept(events)
+        lab = None
+        if self._label is not None and events.size:
+            lab = self._label_accepted(events)  # (the labels: valid until the next chunk)
+        if lab is None:
+            events = self._accept(events)
         if events.size:
             t, p = events["t"], events["p"]
             if self.uses_features:
-                if self._label is not None:
-                    lab, has = self._label(events), True  # (valid until the next chunk)
+                if lab is not None:
+                    has = True
+                elif self._label is not None:
+                    lab, has = self._label(events), True
                 else:
                     lab, has = self.features.process(events)[0], True
                     if lab.dtype != np.int8:
@@ -508,6 +515,31 @@ class Pipeline:
         self.finished = True
         return result
 
+    def _floor(self) -> tuple[int, bool]:
+        """Events older than this are refused: the newest accepted one, the horizon or the
+        window origin; and whether it is the origin (the events before it are counted apart)."""
+        floor = _MIN if self._t_max is None else self._t_max
+        if self._horizon is not None and self._horizon > floor:
+            floor = self._horizon
+        origin = int(self.counter.state[DK.F_ORIGIN])
+        if origin != _NONE and origin > floor:
+            return origin, True
+        return floor, False
+
+    def _label_accepted(self, events: np.ndarray) -> np.ndarray | None:
+        """The common case in one check: every event of the chunk is acceptable, and the
+        detector labels it (``FeatureDetector.label`` with the pipeline's floor). ``None`` if
+        any event is not (nothing changed: ``_accept`` then sorts the chunk out)."""
+        if not isinstance(events, np.ndarray) or (events.dtype is not EVENT_DTYPE
+                                                  and events.dtype != EVENT_DTYPE):
+            return None  # (_accept names the problem)
+        try:
+            lab = self._label(events, self._floor()[0])
+        except EventFormatError:
+            return None
+        self._t_max = self.features.t_last
+        return lab
+
     def _accept(self, events: np.ndarray) -> np.ndarray:
         """The events of a chunk the pipeline can take (see the policies in the module doc)."""
         if not isinstance(events, np.ndarray) or (events.dtype is not EVENT_DTYPE
@@ -516,14 +548,8 @@ class Pipeline:
                               f"{getattr(events, 'dtype', '')}, not events of {EVENT_DTYPE}")
         if events.size == 0:
             return events
-        floor = _MIN if self._t_max is None else self._t_max
-        if self._horizon is not None and self._horizon > floor:
-            floor = self._horizon
-        origin = int(self.counter.state[DK.F_ORIGIN])
-        before = 0
-        if origin != _NONE and origin > floor:
-            floor = origin
-            before = int(np.count_nonzero(events["t"] < origin))
+        floor, from_origin = self._floor()
+        before = int(np.count_nonzero(events["t"] < floor)) if from_origin else 0
         w, h = self.geometry.width, self.geometry.height
         bad, _, newest = K.check_chunk(events, floor, w, h)
         if bad < 0:
