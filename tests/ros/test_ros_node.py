@@ -175,7 +175,8 @@ def _expected(ea: EventArray, calls: list, log_path: Path) -> Pipeline:
     return pipe
 
 
-def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
+@pytest.mark.parametrize("threads", [1, 2])
+def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
     ea, truth, scenario, wrench = simulated
     ev = ea.events
     sampling_end_us = truth["sampling_us"][1]
@@ -230,7 +231,8 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated):
             [sys.executable, "-m", "evslip.ros.node", "__name:=evslip", "_task:=external",
              f"_min_force_pct:={TASK.min_force_pct}", f"_max_force_pct:={TASK.max_force_pct}",
              f"_width:={ea.geometry.width}", f"_height:={ea.geometry.height}",
-             f"_log:={log_path}", f"_wrench_topic:={WRENCH_TOPIC}"],
+             f"_log:={log_path}", f"_wrench_topic:={WRENCH_TOPIC}",
+             f"_feature_threads:={threads}"],  # 2: e-Harris on a worker thread as well
             env=env, cwd=REPO, stdout=node_out, stderr=subprocess.STDOUT,
             start_new_session=True)
         player = subprocess.Popen(

@@ -41,6 +41,7 @@ import threading
 from typing import Any
 
 from evslip.core import SensorGeometry
+from evslip.detection.detectors import NEEDS_FEATURES
 from evslip.errors import ConfigError, EvslipError
 from evslip.io.rosbag import decode_dvs_message, decode_wrench_message
 from evslip.runtime import runlog, sinks, stages
@@ -139,7 +140,14 @@ class SlipNode:
         self.log_path = get("log", "")
         self.stall_timeout_s = float(get("stall_timeout_s", 0.05))
         self.retries = int(get("retries", 2))
-        self.feature_threads = int(get("feature_threads", 1))
+        self.feature_threads = get("feature_threads", 1)
+        if self.feature_threads not in (1, 2) or isinstance(self.feature_threads, bool):
+            raise ConfigError(f"~feature_threads must be 1 or 2, got {self.feature_threads!r}")
+        if self.feature_threads == 2 and (self.task.approach not in NEEDS_FEATURES
+                                          or self.task.detector != "harris"):
+            raise ConfigError("~feature_threads 2 is for the harris detector of a feature "
+                              f"approach (approach {self.task.approach!r}, detector "
+                              f"{self.task.detector!r})")
 
         trigger = trigger_service_class()
         self._trigger_cls = trigger
