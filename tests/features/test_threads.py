@@ -18,7 +18,7 @@ from evslip.core import SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 from evslip.features import HARRIS_PRESETS, HarrisDetector, make_detector
 from evslip.features import threads as threads_mod
-from evslip.features._kernels import CTRL_AWAKE, CTRL_SHARE, SHARE_MAX, SHARE_MIN
+from evslip.features._kernels import CTRL_AWAKE, CTRL_POSTED, CTRL_SHARE, SHARE_MAX, SHARE_MIN
 from evslip.features._sync import atomic_load, atomic_store, cpu_relax
 
 from .helpers import load_sequence, random_stream
@@ -45,6 +45,17 @@ def assert_identical(a, b):
     np.testing.assert_array_equal(a[1], b[1])  # bit for bit (NaN where no score)
 
 
+def spinning(det):
+    """``det`` with its worker thread started and spinning (its kernel may first compile):
+    chunks of 32+ events are then shared, not labelled by the caller alone."""
+    det.start()
+    deadline = time.monotonic() + 120
+    while det._worker.ctrl[CTRL_AWAKE] != 1:
+        assert time.monotonic() < deadline, "the worker did not start"
+        time.sleep(0.001)
+    return det
+
+
 @pytest.fixture
 def stream():
     return random_stream(np.random.default_rng(7), 20_000, 40, 30)
@@ -53,7 +64,7 @@ def stream():
 @pytest.mark.parametrize("preset", ["paper", "rpg"])
 def test_two_threads_label_as_one(stream, preset):
     one = HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY).process(stream)
-    det = HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY, threads=2)
+    det = spinning(HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY, threads=2))
     two = run_chunks(det, chunks_of(stream, np.random.default_rng(1)))
     assert_identical(two, one)
     assert (~np.isnan(one[1])).sum() > 5000 and (one[0] == 2).any()
@@ -61,15 +72,15 @@ def test_two_threads_label_as_one(stream, preset):
     # both copies took every event; the split moved, within its bounds
     np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
     np.testing.assert_array_equal(det.state["counter"], det.state["counter_1"])
-    share = det._worker.ctrl[CTRL_SHARE]
-    assert SHARE_MIN <= share <= SHARE_MAX and share != 512
+    assert det._worker.ctrl[CTRL_POSTED] >= 1  # chunks were shared with the worker
+    assert SHARE_MIN <= det._worker.ctrl[CTRL_SHARE] <= SHARE_MAX
     det.close()
 
 
 def test_real_sequence_in_window_chunks(shared_data):
     events = load_sequence(shared_data, "shapes_rotation", 60_000)
     one = HarrisDetector().process(events)
-    det = HarrisDetector(threads=2)
+    det = spinning(HarrisDetector(threads=2))
     edges = np.searchsorted(events["t"], np.arange(events["t"][0], events["t"][-1] + 500, 500))
     two = run_chunks(det, [events[a:b] for a, b in zip(edges[:-1], edges[1:], strict=True)] + [events[:0]])
     assert_identical(two, one)
@@ -91,17 +102,27 @@ def test_parked_worker_is_woken(stream):
     det.close()
 
 
+def test_small_chunks_and_a_parked_worker_go_alone(stream):
+    det = HarrisDetector(geometry=GEOMETRY, threads=2, spin_us=1.0)
+    det.process(stream[:31])  # too small to share: the worker is not even started
+    assert det._worker is not None and not det._worker.running
+    det.process(stream[31:2000])  # the worker is not spinning: alone, and the worker started
+    assert det._worker.running
+    np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
+    det.close()
+
+
 def test_chunk_larger_than_the_buffer(stream, monkeypatch):
     monkeypatch.setattr(threads_mod, "CAPACITY", 777)
     one = HarrisDetector(geometry=GEOMETRY).process(stream)
-    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det = spinning(HarrisDetector(geometry=GEOMETRY, threads=2))
     assert_identical(run_chunks(det, [stream[:5000], stream[5000:]]), one)
     assert det._worker.buf.shape[0] == 777
     det.close()
 
 
 def test_bad_chunk_changes_nothing(stream, monkeypatch):
-    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det = spinning(HarrisDetector(geometry=GEOMETRY, threads=2))
     det.process(stream[:3000])
     before = {k: v.copy() for k, v in det.state.items()}
     bad = stream[3000:4000].copy()
@@ -110,7 +131,7 @@ def test_bad_chunk_changes_nothing(stream, monkeypatch):
         det.process(bad)
     monkeypatch.setattr(threads_mod, "CAPACITY", 300)  # a new worker: pieces of 300
     det.reset()
-    det.process(stream[:3000])
+    spinning(det).process(stream[:3000])
     with pytest.raises(EventFormatError, match="event 500"):
         det.process(bad)  # the bad event is in the second piece: no piece was labelled
     for k, v in det.state.items():
@@ -132,7 +153,7 @@ def test_reset_copy_pickle(stream):
     revived = pickle.loads(pickle.dumps(det))
     assert clone._worker is None and clone.threads == 2 and "threads=2" in repr(clone)
     for d in (det, clone, revived):
-        rest = d.process(stream[8000:])
+        rest = spinning(d).process(stream[8000:])
         assert_identical((np.concatenate([first[0], rest[0]]),
                           np.concatenate([first[1], rest[1]])), one)
     assert clone._worker is not det._worker
@@ -158,13 +179,14 @@ def test_close_and_garbage_collection_stop_the_thread(stream):
 
 
 def _label_in_child(det, events, queue):
-    queue.put(det.process(events))
+    assert not det._worker.running  # the parent's thread is not in the child
+    queue.put(run_chunks(spinning(det), [events[:5000], events[5000:]]))
 
 
 @pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork")
 def test_forked_child_gets_its_own_worker(stream):
     one = HarrisDetector(geometry=GEOMETRY).process(stream)
-    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det = spinning(HarrisDetector(geometry=GEOMETRY, threads=2))
     det.process(stream[:10_000])
     ctx = multiprocessing.get_context("fork")
     queue = ctx.Queue()

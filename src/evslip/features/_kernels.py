@@ -412,6 +412,29 @@ def harris_worker(ctrl, buf, out_labels, out_scores, arrival, counter, guess, qu
 
 
 @njit(cache=True, nogil=True)
+def harris_solo(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
+                packed_smooth, packed_deriv, gauss, harris_k, corner_threshold, edge_threshold,
+                has_edge, labels, scores, other_arrival, other_counter):
+    """:func:`harris_kernel` on the caller's copy of the state, then the chunk's SAE updates on
+    the worker's copy (a few ns an event). For a chunk too small to share, or while the worker
+    is parked: between chunks the worker does not touch its copy."""
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last
+    n = events.shape[0]
+    _harris_events(events, n, arrival, counter, guess, queue_size, radius, width, height,
+                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                   edge_threshold, has_edge, labels, scores, 0, n)
+    for i in range(n):
+        e = events[i]
+        pol = np.int64(e.p)
+        c = other_counter[pol]
+        other_counter[pol] = c + 1
+        other_arrival[pol, np.int64(e.y) + radius, np.int64(e.x) + radius] = c
+    return bad, reason, last
+
+
+@njit(cache=True, nogil=True)
 def spin_rate(ctrl, spins):
     """``spins`` idle spins of :func:`harris_worker` (for its calibration in time)."""
     s = 0

@@ -216,13 +216,14 @@ class HarrisDetector(FeatureDetector):
         return worker.process
 
     def start(self) -> None:
-        """With 2 threads: start the worker thread now (it spins, waiting for chunks) rather
-        than on the first chunk. Nothing with 1."""
+        """With 2 threads: start the worker thread now and wait until it spins, waiting for
+        chunks (its kernel loads first: a few ms, a few s if it compiles) rather than on the
+        first chunk. Nothing with 1."""
         if self.threads == 2:
             if self._bound is None or self._bound_to is not self.state:
                 self._bound = self._bind()
                 self._bound_to = self.state
-            self._worker.start()
+            self._worker.start(wait_s=120.0)
 
     def close(self) -> None:
         """Stop the worker thread, if any (a later chunk starts a new one)."""

@@ -13,8 +13,10 @@ the chunk into the worker's buffer and bumps a posted counter with an atomic sto
 spinning on it, labels its share and bumps a done counter, on which the caller spins after its
 own share. No lock and no GIL on that path, so a hand-off costs ~1 us where a thread pool's
 start costs 25-55 us (``docs/benchmarks/runtime.md``). After ``spin_us`` without a chunk the
-worker parks on a ``threading.Event`` (the next chunk then pays a wake-up of ~0.1 ms), so it
-holds a core busy only while a stream is flowing. That busy core is the price: give the loop
+worker parks on a ``threading.Event``, so it holds a core busy only while a stream is flowing.
+Small chunks, and chunks that come while the worker is parked, are labelled by the caller
+alone (it applies their SAE updates to the idle worker's copy too) and a parked worker is
+woken for the next ones, never waited for. That busy core is the price: give the loop
 two isolated cores on the robot (``docs/runtime.md``).
 """
 
@@ -38,6 +40,7 @@ from evslip.features._kernels import (
     TWO_PARKED,
     first_invalid,
     harris_own,
+    harris_solo,
     harris_two,
     harris_wait,
     harris_worker,
@@ -46,6 +49,8 @@ from evslip.features._kernels import (
 
 #: Events the worker's buffer holds; a larger chunk is labelled in pieces of this size.
 CAPACITY = 1 << 16
+#: Chunks smaller than this are labelled by the caller alone (sharing costs ~3 us a chunk).
+SOLO_EVENTS = 32
 #: Spins of the caller waiting for the worker before it checks that the thread is alive.
 _WAIT_SPINS = 1 << 22
 
@@ -124,10 +129,18 @@ class HarrisWorker:
         thread = self._thread[0]
         return thread is not None and thread.is_alive()
 
-    def start(self) -> None:
-        """Start the worker thread if it is not running (it starts spinning)."""
-        if self.running:
-            return
+    def start(self, wait_s: float = 0.0) -> None:
+        """Start the worker thread if it is not running (it starts spinning); with ``wait_s``,
+        wait up to that long for it to spin (its kernel may load or compile first, holding
+        the GIL: better before a stream than in its first windows)."""
+        if not self.running:
+            self._start_thread()
+        deadline = time.monotonic() + wait_s
+        while self.ctrl[CTRL_AWAKE] != 1 and time.monotonic() < deadline:
+            self._wake[0].set()  # (it may have spun and parked between two looks)
+            time.sleep(0.0005)
+
+    def _start_thread(self) -> None:
         if self.ctrl[CTRL_STOP]:
             raise RuntimeError("this e-Harris worker was closed")
         thread = threading.Thread(
@@ -145,16 +158,29 @@ class HarrisWorker:
                 scores: np.ndarray) -> tuple[int, int, int]:
         """Label a chunk on both threads: the ``FeatureDetector._bind`` contract (returns
         ``(bad, reason, last)``; an invalid chunk changes no state)."""
-        if events.shape[0] > CAPACITY:
+        n = events.shape[0]
+        if n > CAPACITY:
             return self._in_pieces(events, t_prev, labels, scores)
-        if self._thread[0] is None:
-            self.start()
+        if n < SOLO_EVENTS or self.ctrl[CTRL_AWAKE] != 1:
+            # alone, with the SAE updates on the (idle) worker's copy too; a parked worker is
+            # woken for the next chunks rather than waited for
+            bad, reason, last = harris_solo(events, t_prev, *self._own_args, labels, scores,
+                                            self._args[0], self._args[1])
+            if n >= SOLO_EVENTS and bad < 0:
+                self._rouse()
+            return bad, reason, last
         bad, reason, last, outcome = harris_two(events, t_prev, *self._own_args, labels, scores,
                                                 self.ctrl, self.buf, self.out_labels,
                                                 self.out_scores, _WAIT_SPINS)
         if outcome != TWO_DONE:
             self._finish(events, labels, scores, outcome)
         return bad, reason, last
+
+    def _rouse(self) -> None:
+        if self.running:
+            self._wake[0].set()
+        else:
+            self.start()
 
     def _finish(self, events, labels, scores, outcome) -> None:
         ctrl, out_labels, out_scores = self.ctrl, self.out_labels, self.out_scores

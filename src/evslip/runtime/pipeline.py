@@ -355,7 +355,9 @@ class Pipeline:
             spare_of = getattr(self.features, "spare", None)
             spare = (spare_of() if spare_of is not None
                      else type(self.features)(self.features.config, self.geometry))
+            getattr(spare, "start", lambda: None)()  # (a worker thread, if it has one)
             labels = spare.process(ev)[0]
+            spare.process(ev[-1:])  # a small chunk too (may take another path)
             getattr(spare, "close", lambda: None)()
             getattr(self.features, "start", lambda: None)()  # a worker thread, if it has one
         from evslip.detection.fused import warm_up
