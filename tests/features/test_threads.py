@@ -18,7 +18,17 @@ from evslip.core import SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 from evslip.features import HARRIS_PRESETS, HarrisDetector, make_detector
 from evslip.features import threads as threads_mod
-from evslip.features._kernels import CTRL_AWAKE, CTRL_POSTED, CTRL_SHARE, SHARE_MAX, SHARE_MIN
+from evslip.features._kernels import (
+    CTRL_AWAKE,
+    CTRL_CLAIM,
+    CTRL_DONE,
+    CTRL_POSTED,
+    CTRL_SHARE,
+    CTRL_SIZE,
+    CTRL_SPLIT,
+    SHARE_MAX,
+    SHARE_MIN,
+)
 from evslip.features._sync import atomic_load, atomic_store, cpu_relax
 
 from .helpers import load_sequence, random_stream
@@ -109,6 +119,61 @@ def test_small_chunks_and_a_parked_worker_go_alone(stream):
     det.process(stream[31:2000])  # the worker is not spinning: alone, and the worker started
     assert det._worker.running
     np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
+    det.close()
+
+
+def test_a_chunk_the_worker_does_not_claim_is_taken_back(stream):
+    one = HarrisDetector(geometry=GEOMETRY).process(stream)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    parts = [det.process(stream[:5])]  # too small to share: the worker is not started
+    worker = det._worker
+    assert not worker.running
+    worker.ctrl[CTRL_AWAKE] = 1  # looks like a spinning worker that never gets a core
+    for a in range(5, 8000, 1000):
+        parts.append(det.process(stream[a:a + 1000]))
+    assert worker.ctrl[CTRL_POSTED] == 8 and worker.ctrl[CTRL_DONE] == 0  # posted, taken back
+    assert worker.ctrl[CTRL_CLAIM] == 0 and not worker.running
+    np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
+    spinning(det)  # now a real worker (whether it claims the next chunks depends on its core)
+    parts += [det.process(stream[a:a + 1000]) for a in range(8005, len(stream), 1000)]
+    assert_identical((np.concatenate([p[0] for p in parts]),
+                      np.concatenate([p[1] for p in parts])), one)
+    det.close()
+
+
+@njit
+def _post(ctrl, buf, events, split):
+    # what harris_two does before it labels the head, without ever taking the chunk back
+    for i in range(events.shape[0]):
+        buf[i] = events[i]
+    posted = ctrl[CTRL_POSTED] + 1
+    ctrl[CTRL_SIZE] = events.shape[0]
+    ctrl[CTRL_SPLIT] = split
+    ctrl[CTRL_CLAIM] = posted
+    atomic_store(ctrl, CTRL_POSTED, posted)
+    return posted
+
+
+def test_the_worker_claims_and_labels_a_posted_chunk(stream):
+    ref = HarrisDetector(geometry=GEOMETRY)
+    ref.process(stream[:5])
+    chunk = stream[5:3005]
+    labels, scores = ref.process(chunk)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det.process(stream[:5])  # (alone: too small)
+    w = det._worker
+    _post(np.zeros(8, dtype=np.int64), w.buf.copy(), chunk[:1], 0)  # (compiled first)
+    spinning(det)  # (a parked worker would skip it: the caller takes back what it posted then)
+    posted = _post(w.ctrl, w.buf, chunk, 1000)
+    deadline = time.monotonic() + 30
+    while w.ctrl[CTRL_DONE] != posted:  # whenever the worker gets a core
+        assert time.monotonic() < deadline, "the worker did not label the chunk"
+        time.sleep(0.001)
+    assert w.ctrl[CTRL_CLAIM] == -posted
+    np.testing.assert_array_equal(w.out_labels[1000:3000], labels[1000:])
+    np.testing.assert_array_equal(w.out_scores[1000:3000], scores[1000:])
+    for k in ("arrival", "counter"):  # its copy took the whole chunk
+        np.testing.assert_array_equal(det.state[f"{k}_1"], ref.state[k])
     det.close()
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from evslip.features._sync import atomic_load, atomic_store, cpu_relax
+from evslip.features._sync import atomic_cas, atomic_load, atomic_store, cpu_relax
 from evslip.features.circles import NEVER  # noqa: F401  (re-exported for the tests)
 from evslip.features.harris import FIELD_BIAS, GUESS_CELL_SHIFT
 
@@ -168,10 +168,10 @@ def _age_threshold_from(ages, n, need, fired, q, cq):
 
 
 @njit(cache=True, inline="always")
-def _harris_events(events, n_events, arrival, counter, guess, queue_size, radius, width, height,
-                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+def _harris_events(events, first, n_events, arrival, counter, guess, queue_size, radius, width,
+                   height, packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
                    edge_threshold, has_edge, labels, scores, lo, hi):
-    """The loop of :func:`harris_kernel` over ``events[:n_events]`` (already checked).
+    """The loop of :func:`harris_kernel` over ``events[first:n_events]`` (already checked).
 
     Every event updates the SAE; the events ``lo <= i < hi`` are labelled and scored (the
     others' ``labels`` / ``scores`` are not written). So two threads, each with its own copy of
@@ -188,7 +188,7 @@ def _harris_events(events, n_events, arrival, counter, guess, queue_size, radius
     for v in range(nout):
         offset |= np.int64(FIELD_BIAS) << (8 * v)
     scale = 1.0 / (12.0 ** 4)
-    for i in range(n_events):
+    for i in range(first, n_events):
         e = events[i]
         ex = np.int64(e.x)
         ey = np.int64(e.y)
@@ -278,74 +278,98 @@ def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, w
     bad, reason, last = _first_invalid(events, width, height, t_prev)
     if bad >= 0:
         return bad, reason, last
-    _harris_events(events, events.shape[0], arrival, counter, guess, queue_size, radius, width,
-                   height, packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+    _harris_events(events, 0, events.shape[0], arrival, counter, guess, queue_size, radius,
+                   width, height, packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
                    edge_threshold, has_edge, labels, scores, 0, events.shape[0])
     return bad, reason, last
 
 
 # --------------------------------------------------------------------------------------------
 # e-Harris on two threads (evslip.features.threads): a chunk is posted to a worker thread that
-# labels its tail with its own copy of the state while the caller labels the head.
+# labels its tail with its own copy of the state while the caller labels the head. The worker
+# claims a chunk before it touches anything; a chunk it has not claimed by the time the caller
+# reaches the tail (it was parked, or descheduled) is taken back and labelled by the caller.
 # --------------------------------------------------------------------------------------------
 #: Slots of the hand-shake array ``ctrl``: the number of the last chunk posted, its size, the
 #: number of the last chunk the worker finished, whether the worker is spinning (1) or parked
 #: (0), a stop request, where the chunk is split (the caller labels ``[0, split)``, the worker
-#: ``[split, size)``) and the caller's share of a chunk in 1/1024.
-CTRL_POSTED, CTRL_SIZE, CTRL_DONE, CTRL_AWAKE, CTRL_STOP, CTRL_SPLIT, CTRL_SHARE = range(7)
+#: ``[split, size)``), the caller's share of a chunk in 1/1024, and the claim: the posted
+#: chunk's number until the worker claims it (its negative) or the caller takes it back (0).
+(CTRL_POSTED, CTRL_SIZE, CTRL_DONE, CTRL_AWAKE, CTRL_STOP, CTRL_SPLIT, CTRL_SHARE,
+ CTRL_CLAIM) = range(8)
 CTRL_SLOTS = 8
-#: Bounds and step of the caller's share (1/1024): it moves one step per chunk towards the
-#: thread that finishes first, so that neither waits long for the other.
+#: Bounds and step of the caller's share (1/1024): it moves one step per shared chunk towards
+#: the thread that finishes first, so that neither waits long for the other.
 SHARE_MIN, SHARE_MAX, SHARE_STEP = 128, 896, 4
-
-
-@njit(cache=True, nogil=True)
-def harris_post(events, t_prev, width, height, ctrl, buf):
-    """Check the chunk (:func:`_first_invalid`); if it is valid, copy it into the worker's
-    ``buf``, split it and post it. Returns the check's triple and whether the worker was
-    spinning (if not, the caller wakes it; the worker re-reads ``CTRL_POSTED`` after parking, so
-    one of the two always sees the other)."""
-    bad, reason, last = _first_invalid(events, width, height, t_prev)
-    if bad >= 0:
-        return bad, reason, last, True
-    n = events.shape[0]
-    for i in range(n):
-        buf[i] = events[i]
-    ctrl[CTRL_SIZE] = n
-    ctrl[CTRL_SPLIT] = (n * ctrl[CTRL_SHARE] + 512) >> 10
-    atomic_store(ctrl, CTRL_POSTED, ctrl[CTRL_POSTED] + 1)
-    return bad, reason, last, atomic_load(ctrl, CTRL_AWAKE) == 1
-
-
-#: :func:`harris_two` outcomes: both shares done; the worker is parked (it must be woken, then
-#: :func:`harris_own`); the worker did not finish in time (check it, then :func:`harris_wait`).
+#: :func:`harris_two` outcomes: both shares done; done, but the worker is parked (wake it for
+#: the next chunks); the worker claimed the chunk but did not finish in time (check that it
+#: is alive, then :func:`harris_wait`).
 TWO_DONE, TWO_PARKED, TWO_LATE = 0, 1, 2
 
 
 @njit(cache=True, nogil=True)
 def harris_two(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
                packed_smooth, packed_deriv, gauss, harris_k, corner_threshold, edge_threshold,
-               has_edge, labels, scores, ctrl, buf, out_labels, out_scores, max_spins):
-    """A chunk on two threads in one call (the common case): :func:`harris_post`, then, if the
-    worker is spinning, :func:`harris_own`. Returns the check's triple and a ``TWO_*``
-    outcome."""
-    bad, reason, last, awake = harris_post(events, t_prev, width, height, ctrl, buf)
+               has_edge, labels, scores, ctrl, buf, out_labels, out_scores, other_arrival,
+               other_counter, max_spins):
+    """A chunk on two threads. Checks it (:func:`_first_invalid`, whose triple it returns with
+    a ``TWO_*`` outcome), copies it into the worker's ``buf`` and posts it, labels the head
+    with the caller's state, then either the worker has claimed the chunk (the caller applies
+    the tail's SAE updates, waits for the worker and copies its labels) or the caller takes it
+    back and labels the tail too, then applies the chunk's SAE updates to the worker's copy
+    (``other_*``: untouched by a worker that did not claim)."""
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
     if bad >= 0:
         return bad, reason, last, TWO_DONE
-    if not awake:
-        return bad, reason, last, TWO_PARKED
-    done = harris_own(events, arrival, counter, guess, queue_size, radius, width, height,
-                      packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
-                      edge_threshold, has_edge, labels, scores, ctrl, out_labels, out_scores,
-                      max_spins)
-    return bad, reason, last, TWO_DONE if done else TWO_LATE
+    n = events.shape[0]
+    for i in range(n):
+        buf[i] = events[i]
+    split = (n * ctrl[CTRL_SHARE] + 512) >> 10
+    posted = ctrl[CTRL_POSTED] + 1
+    ctrl[CTRL_SIZE] = n
+    ctrl[CTRL_SPLIT] = split
+    ctrl[CTRL_CLAIM] = posted
+    atomic_store(ctrl, CTRL_POSTED, posted)
+    _harris_events(events, 0, split, arrival, counter, guess, queue_size, radius, width, height,
+                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                   edge_threshold, has_edge, labels, scores, 0, split)
+    if atomic_cas(ctrl, CTRL_CLAIM, posted, 0):
+        # not claimed: the caller labels the tail as well, and updates the worker's copy
+        _harris_events(events, split, n, arrival, counter, guess, queue_size, radius, width,
+                       height, packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                       edge_threshold, has_edge, labels, scores, split, n)
+        _sae_updates(events, other_arrival, other_counter, radius)
+        return bad, reason, last, TWO_DONE if atomic_load(ctrl, CTRL_AWAKE) == 1 else TWO_PARKED
+    _harris_events(events, split, n, arrival, counter, guess, queue_size, radius, width, height,
+                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
+                   edge_threshold, has_edge, labels, scores, n, n)
+    share = ctrl[CTRL_SHARE]
+    if atomic_load(ctrl, CTRL_DONE) == posted:
+        share = max(SHARE_MIN, share - SHARE_STEP)  # the worker was first: give it more
+    else:
+        share = min(SHARE_MAX, share + SHARE_STEP)
+    ctrl[CTRL_SHARE] = share
+    if harris_wait(ctrl, labels, scores, out_labels, out_scores, max_spins):
+        return bad, reason, last, TWO_DONE
+    return bad, reason, last, TWO_LATE
+
+
+@njit(cache=True, inline="always")
+def _sae_updates(events, arrival, counter, radius):
+    """The SAE updates of a chunk alone (a copy of the state that labels none of it)."""
+    for i in range(events.shape[0]):
+        e = events[i]
+        pol = np.int64(e.p)
+        c = counter[pol]
+        counter[pol] = c + 1
+        arrival[pol, np.int64(e.y) + radius, np.int64(e.x) + radius] = c
 
 
 @njit(cache=True, nogil=True)
 def harris_wait(ctrl, labels, scores, out_labels, out_scores, max_spins):
-    """Wait (spinning) until the worker finished the posted chunk, then copy its labels and
-    scores (``[split, size)``) into ``labels`` / ``scores``. False if it did not finish within
-    ``max_spins``."""
+    """Wait (spinning) until the worker finished the chunk it claimed, then copy its labels
+    and scores (``[split, size)``) into ``labels`` / ``scores``. False if it did not finish
+    within ``max_spins``."""
     posted = ctrl[CTRL_POSTED]
     k = 0
     while atomic_load(ctrl, CTRL_DONE) != posted:
@@ -360,33 +384,33 @@ def harris_wait(ctrl, labels, scores, out_labels, out_scores, max_spins):
 
 
 @njit(cache=True, nogil=True)
-def harris_own(events, arrival, counter, guess, queue_size, radius, width, height,
-               packed_smooth, packed_deriv, gauss, harris_k, corner_threshold, edge_threshold,
-               has_edge, labels, scores, ctrl, out_labels, out_scores, max_spins):
-    """The caller's share of a posted chunk (its head, with its own state), a step of the
-    share towards balance, then :func:`harris_wait`."""
+def harris_solo(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
+                packed_smooth, packed_deriv, gauss, harris_k, corner_threshold, edge_threshold,
+                has_edge, labels, scores, other_arrival, other_counter):
+    """:func:`harris_kernel` on the caller's copy of the state, then the chunk's SAE updates on
+    the worker's copy (a few ns an event). For a chunk too small to share, or while the worker
+    is parked: between chunks the worker does not touch its copy."""
+    bad, reason, last = _first_invalid(events, width, height, t_prev)
+    if bad >= 0:
+        return bad, reason, last
     n = events.shape[0]
-    _harris_events(events, n, arrival, counter, guess, queue_size, radius, width, height,
+    _harris_events(events, 0, n, arrival, counter, guess, queue_size, radius, width, height,
                    packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
-                   edge_threshold, has_edge, labels, scores, 0, ctrl[CTRL_SPLIT])
-    share = ctrl[CTRL_SHARE]
-    if atomic_load(ctrl, CTRL_DONE) == ctrl[CTRL_POSTED]:
-        share = max(SHARE_MIN, share - SHARE_STEP)  # the worker was first: give it more
-    else:
-        share = min(SHARE_MAX, share + SHARE_STEP)
-    ctrl[CTRL_SHARE] = share
-    return harris_wait(ctrl, labels, scores, out_labels, out_scores, max_spins)
+                   edge_threshold, has_edge, labels, scores, 0, n)
+    _sae_updates(events, other_arrival, other_counter, radius)
+    return bad, reason, last
 
 
 @njit(cache=True, nogil=True)
 def harris_worker(ctrl, buf, out_labels, out_scores, arrival, counter, guess, queue_size,
                   radius, width, height, packed_smooth, packed_deriv, gauss, harris_k,
                   corner_threshold, edge_threshold, has_edge, spin_limit):
-    """The worker thread's loop: label the tail of every posted chunk (its own state),
-    spinning between chunks. Returns 0 after ``spin_limit`` idle spins (parked: the thread
-    sleeps until woken) or 1 when asked to stop."""
+    """The worker thread's loop: claim every posted chunk and label its tail (its own state),
+    spinning between chunks; a chunk the caller took back is skipped. Returns 0 after
+    ``spin_limit`` idle spins (parked: the thread sleeps until woken) or 1 when asked to
+    stop."""
     atomic_store(ctrl, CTRL_AWAKE, 1)
-    done = atomic_load(ctrl, CTRL_DONE)
+    done = atomic_load(ctrl, CTRL_POSTED)  # (anything posted before was taken back)
     idle = 0
     while True:
         posted = atomic_load(ctrl, CTRL_POSTED)
@@ -403,35 +427,14 @@ def harris_worker(ctrl, buf, out_labels, out_scores, arrival, counter, guess, qu
             cpu_relax()
             continue
         idle = 0
+        done = posted
+        if not atomic_cas(ctrl, CTRL_CLAIM, posted, -posted):
+            continue  # taken back by the caller (or a newer chunk is posted: claim that)
         n = ctrl[CTRL_SIZE]
-        _harris_events(buf, n, arrival, counter, guess, queue_size, radius, width, height,
+        _harris_events(buf, 0, n, arrival, counter, guess, queue_size, radius, width, height,
                        packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
                        edge_threshold, has_edge, out_labels, out_scores, ctrl[CTRL_SPLIT], n)
-        done = posted
-        atomic_store(ctrl, CTRL_DONE, done)
-
-
-@njit(cache=True, nogil=True)
-def harris_solo(events, t_prev, arrival, counter, guess, queue_size, radius, width, height,
-                packed_smooth, packed_deriv, gauss, harris_k, corner_threshold, edge_threshold,
-                has_edge, labels, scores, other_arrival, other_counter):
-    """:func:`harris_kernel` on the caller's copy of the state, then the chunk's SAE updates on
-    the worker's copy (a few ns an event). For a chunk too small to share, or while the worker
-    is parked: between chunks the worker does not touch its copy."""
-    bad, reason, last = _first_invalid(events, width, height, t_prev)
-    if bad >= 0:
-        return bad, reason, last
-    n = events.shape[0]
-    _harris_events(events, n, arrival, counter, guess, queue_size, radius, width, height,
-                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
-                   edge_threshold, has_edge, labels, scores, 0, n)
-    for i in range(n):
-        e = events[i]
-        pol = np.int64(e.p)
-        c = other_counter[pol]
-        other_counter[pol] = c + 1
-        other_arrival[pol, np.int64(e.y) + radius, np.int64(e.x) + radius] = c
-    return bad, reason, last
+        atomic_store(ctrl, CTRL_DONE, posted)
 
 
 @njit(cache=True, nogil=True)

@@ -79,3 +79,20 @@ def cpu_relax(typingctx):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+@intrinsic
+def atomic_cas(typingctx, arr, index, expected, value):
+    """If ``arr[index] == expected``, set it to ``value``, atomically; returns whether it did
+    (``arr``: 1-D int64)."""
+    if not (_is_int64_array(arr) and isinstance(index, types.Integer)
+            and isinstance(expected, types.Integer) and isinstance(value, types.Integer)):
+        return None
+    sig = types.boolean(arr, types.intp, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        ptr = _element_pointer(context, builder, signature.args[0], args[0], args[1])
+        pair = builder.cmpxchg(ptr, args[2], args[3], "seq_cst", "seq_cst")
+        return builder.extract_value(pair, 1)
+
+    return sig, codegen

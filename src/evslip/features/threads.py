@@ -8,16 +8,19 @@ however the stream is chunked and wherever a chunk is split (the cells' search s
 between the copies, and they only ever change the speed). The split moves a little with every
 chunk towards the thread that finished first, so neither waits long for the other.
 
-Hand-shake (``_kernels.harris_post`` / ``harris_own`` / ``harris_worker``): the caller copies
-the chunk into the worker's buffer and bumps a posted counter with an atomic store; the worker,
-spinning on it, labels its share and bumps a done counter, on which the caller spins after its
-own share. No lock and no GIL on that path, so a hand-off costs ~1 us where a thread pool's
-start costs 25-55 us (``docs/benchmarks/runtime.md``). After ``spin_us`` without a chunk the
-worker parks on a ``threading.Event``, so it holds a core busy only while a stream is flowing.
-Small chunks, and chunks that come while the worker is parked, are labelled by the caller
-alone (it applies their SAE updates to the idle worker's copy too) and a parked worker is
-woken for the next ones, never waited for. That busy core is the price: give the loop
-two isolated cores on the robot (``docs/runtime.md``).
+Hand-shake (``_kernels.harris_two`` / ``harris_worker``): the caller copies the chunk into the
+worker's buffer and bumps a posted counter with an atomic store; the worker, spinning on it,
+claims the chunk (a compare-and-swap) before it touches anything, labels its share and bumps a
+done counter, on which the caller spins after its own share. No lock and no GIL on that path,
+so a hand-off costs ~1 us where a thread pool's start costs 25-55 us
+(``docs/benchmarks/runtime.md``). A chunk the worker has not claimed by the time the caller
+is through its head (the worker was descheduled, or parked) is taken back by the same
+compare-and-swap and the caller labels it whole, so the caller never waits for a thread that
+is not running. After ``spin_us`` without a chunk the worker parks on a ``threading.Event``,
+so it holds a core busy only while a stream is flowing. Small chunks, and chunks that come
+while the worker is parked, are labelled by the caller alone (it applies their SAE updates to
+the idle worker's copy too) and a parked worker is woken for the next ones. That busy core is
+the price: give the loop two cores of its own on the robot (``docs/runtime.md``).
 """
 
 from __future__ import annotations
@@ -36,10 +39,9 @@ from evslip.features._kernels import (
     CTRL_SHARE,
     CTRL_SLOTS,
     CTRL_STOP,
-    TWO_DONE,
+    TWO_LATE,
     TWO_PARKED,
     first_invalid,
-    harris_own,
     harris_solo,
     harris_two,
     harris_wait,
@@ -171,9 +173,12 @@ class HarrisWorker:
             return bad, reason, last
         bad, reason, last, outcome = harris_two(events, t_prev, *self._own_args, labels, scores,
                                                 self.ctrl, self.buf, self.out_labels,
-                                                self.out_scores, _WAIT_SPINS)
-        if outcome != TWO_DONE:
-            self._finish(events, labels, scores, outcome)
+                                                self.out_scores, self._args[0], self._args[1],
+                                                _WAIT_SPINS)
+        if outcome == TWO_PARKED:  # (the chunk was taken back: nothing to wait for)
+            self._rouse()
+        elif outcome == TWO_LATE:
+            self._wait_late(labels, scores)
         return bad, reason, last
 
     def _rouse(self) -> None:
@@ -182,19 +187,13 @@ class HarrisWorker:
         else:
             self.start()
 
-    def _finish(self, events, labels, scores, outcome) -> None:
-        ctrl, out_labels, out_scores = self.ctrl, self.out_labels, self.out_scores
-        if outcome == TWO_PARKED:
-            self._wake[0].set()
-            if harris_own(events, *self._own_args, labels, scores, ctrl, out_labels, out_scores,
-                          _WAIT_SPINS):
-                return
-        while True:  # the worker is late: still there?
-            if not self.running:  # gone (a forked child has no threads but its own)
-                self.start()
-            self._wake[0].set()
-            if harris_wait(ctrl, labels, scores, out_labels, out_scores, _WAIT_SPINS):
-                return
+    def _wait_late(self, labels, scores) -> None:
+        # the worker claimed the chunk and has not finished it after ~0.1 s of spinning
+        while not harris_wait(self.ctrl, labels, scores, self.out_labels, self.out_scores,
+                              _WAIT_SPINS):
+            if not self.running:
+                raise RuntimeError("the e-Harris worker thread ended in the middle of a chunk; "
+                                   "the detector's state is lost (reset() it)")
 
     def _in_pieces(self, events, t_prev, labels, scores) -> tuple[int, int, int]:
         # checked whole first: a bad event in a later piece must not leave earlier ones done
