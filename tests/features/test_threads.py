@@ -22,6 +22,7 @@ from evslip.features._kernels import (
     CTRL_AWAKE,
     CTRL_CLAIM,
     CTRL_DONE,
+    CTRL_ENTERED,
     CTRL_POSTED,
     CTRL_SHARE,
     CTRL_SIZE,
@@ -62,7 +63,8 @@ def spinning(det):
     deadline = time.monotonic() + 120
     while det._worker.ctrl[CTRL_AWAKE] != 1:
         assert time.monotonic() < deadline, "the worker did not start"
-        time.sleep(0.001)
+        det._worker._wake[0].set()  # (it may have spun and parked since)
+        time.sleep(0.0002)
     return det
 
 
@@ -263,6 +265,38 @@ def test_forked_child_gets_its_own_worker(stream):
     assert_identical((labels, scores), tuple(a[10_000:] for a in one))
     assert_identical(det.process(stream[10_000:]), tuple(a[10_000:] for a in one))
     det.close()
+
+
+def test_start_returns_once_the_worker_runs_even_with_a_tiny_spin():
+    det = HarrisDetector(threads=2, spin_us=1.0)
+    t0 = time.monotonic()
+    det.start()  # (the worker parks ~1 us after it enters: start() must not wait for AWAKE)
+    assert time.monotonic() - t0 < 20 and det._worker.ctrl[CTRL_ENTERED] >= 1
+    det.close()
+
+
+def test_closed_from_another_thread_mid_stream(stream):
+    # e.g. atexit closing the worker while a daemon thread still feeds the detector: the chunks
+    # go on alone, labelled as by one thread
+    one = HarrisDetector(geometry=GEOMETRY).process(stream)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2, spin_us=1.0)
+    det.start()
+    parts = [det.process(stream[:2000])]
+    threading.Thread(target=det._worker.close).start()
+    for a in range(2000, len(stream), 2000):
+        parts.append(det.process(stream[a:a + 2000]))
+    assert_identical((np.concatenate([p[0] for p in parts]),
+                      np.concatenate([p[1] for p in parts])), one)
+    assert not det._worker.running and det._worker.ctrl[CTRL_AWAKE] == 0
+    np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
+
+
+def test_reset_stops_the_old_worker(stream):
+    det = spinning(HarrisDetector(geometry=GEOMETRY, threads=2))
+    thread = det._worker._thread[0]
+    det.reset()
+    thread.join(2.0)
+    assert not thread.is_alive() and det._worker is None
 
 
 @pytest.mark.parametrize("bad", [0, 3, True, 2.0, "2"])

@@ -293,11 +293,17 @@ def harris_kernel(events, t_prev, arrival, counter, guess, queue_size, radius, w
 #: Slots of the hand-shake array ``ctrl``: the number of the last chunk posted, its size, the
 #: number of the last chunk the worker finished, whether the worker is spinning (1) or parked
 #: (0), a stop request, where the chunk is split (the caller labels ``[0, split)``, the worker
-#: ``[split, size)``), the caller's share of a chunk in 1/1024, and the claim: the posted
-#: chunk's number until the worker claims it (its negative) or the caller takes it back (0).
+#: ``[split, size)``), the caller's share of a chunk in 1/1024, the claim: the posted
+#: chunk's number until the worker claims it (its negative) or the caller takes it back (0),
+#: and how many times a worker entered its loop. Every kernel here releases the GIL: a worker
+#: waking from its park needs it for a moment, and the caller holds it almost all the time
+#: otherwise (holding it in these kernels too left a woken worker waiting up to the 5 ms
+#: switch interval, with the chunks of that time labelled alone: p99 at 500 k ev/s 106-109 ->
+#: 131-147 us). So copy, pickle or fork a two-thread detector between its calls, from the
+#: thread that feeds it.
 (CTRL_POSTED, CTRL_SIZE, CTRL_DONE, CTRL_AWAKE, CTRL_STOP, CTRL_SPLIT, CTRL_SHARE,
- CTRL_CLAIM) = range(8)
-CTRL_SLOTS = 8
+ CTRL_CLAIM, CTRL_ENTERED) = range(9)
+CTRL_SLOTS = 16
 #: Bounds and step of the caller's share (1/1024): it moves one step per shared chunk towards
 #: the thread that finishes first, so that neither waits long for the other.
 SHARE_MIN, SHARE_MAX, SHARE_STEP = 128, 896, 4
@@ -410,12 +416,14 @@ def harris_worker(ctrl, buf, out_labels, out_scores, arrival, counter, guess, qu
     ``spin_limit`` idle spins (parked: the thread sleeps until woken) or 1 when asked to
     stop."""
     atomic_store(ctrl, CTRL_AWAKE, 1)
+    atomic_store(ctrl, CTRL_ENTERED, ctrl[CTRL_ENTERED] + 1)
     done = atomic_load(ctrl, CTRL_POSTED)  # (anything posted before was taken back)
     idle = 0
     while True:
         posted = atomic_load(ctrl, CTRL_POSTED)
         if posted == done:
             if atomic_load(ctrl, CTRL_STOP) != 0:
+                atomic_store(ctrl, CTRL_AWAKE, 0)  # (later chunks: the caller alone)
                 return 1
             idle += 1
             if idle > spin_limit:

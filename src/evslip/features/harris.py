@@ -215,6 +215,10 @@ class HarrisDetector(FeatureDetector):
         self._worker = worker
         return worker.process
 
+    def reset(self) -> None:
+        self.close()  # (a worker bound to the old state would spin on for nothing)
+        super().reset()
+
     def start(self) -> None:
         """With 2 threads: start the worker thread now and wait until it spins, waiting for
         chunks (its kernel loads first: a few ms, a few s if it compiles) rather than on the

@@ -21,6 +21,10 @@ so it holds a core busy only while a stream is flowing. Small chunks, and chunks
 while the worker is parked, are labelled by the caller alone (it applies their SAE updates to
 the idle worker's copy too) and a parked worker is woken for the next ones. That busy core is
 the price: give the loop two cores of its own on the robot (``docs/runtime.md``).
+
+The caller's kernels release the GIL (so that a waking worker gets it at once): a two-thread
+detector must be copied, pickled or forked between its calls, by the thread that feeds it,
+like any detector used from one thread at a time.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import numpy as np
 from evslip.core import EVENT_DTYPE
 from evslip.features._kernels import (
     CTRL_AWAKE,
+    CTRL_ENTERED,
     CTRL_SHARE,
     CTRL_SLOTS,
     CTRL_STOP,
@@ -135,12 +140,13 @@ class HarrisWorker:
         """Start the worker thread if it is not running (it starts spinning); with ``wait_s``,
         wait up to that long for it to spin (its kernel may load or compile first, holding
         the GIL: better before a stream than in its first windows)."""
-        if not self.running:
-            self._start_thread()
+        if self.running:
+            return
+        entered = self.ctrl[CTRL_ENTERED]
+        self._start_thread()
         deadline = time.monotonic() + wait_s
-        while self.ctrl[CTRL_AWAKE] != 1 and time.monotonic() < deadline:
-            self._wake[0].set()  # (it may have spun and parked between two looks)
-            time.sleep(0.0005)
+        while self.ctrl[CTRL_ENTERED] == entered and time.monotonic() < deadline:
+            time.sleep(0.0005)  # (the GIL is free meanwhile: the worker's kernel loads)
 
     def _start_thread(self) -> None:
         if self.ctrl[CTRL_STOP]:
@@ -182,18 +188,29 @@ class HarrisWorker:
         return bad, reason, last
 
     def _rouse(self) -> None:
+        if self.ctrl[CTRL_STOP]:
+            return  # closed (e.g. at exit) while a chunk was labelled: later ones go alone
         if self.running:
             self._wake[0].set()
         else:
             self.start()
 
     def _wait_late(self, labels, scores) -> None:
-        # the worker claimed the chunk and has not finished it after ~0.1 s of spinning
-        while not harris_wait(self.ctrl, labels, scores, self.out_labels, self.out_scores,
-                              _WAIT_SPINS):
-            if not self.running:
-                raise RuntimeError("the e-Harris worker thread ended in the middle of a chunk; "
-                                   "the detector's state is lost (reset() it)")
+        # the worker claimed the chunk and has not finished it after ~0.1 s of spinning; it
+        # must finish before anything else touches its buffer or copy (so a Ctrl-C waits too)
+        interrupted: BaseException | None = None
+        while True:
+            try:
+                if harris_wait(self.ctrl, labels, scores, self.out_labels, self.out_scores,
+                               _WAIT_SPINS):
+                    break
+                if not self.running:
+                    raise RuntimeError("the e-Harris worker thread ended in the middle of a "
+                                       "chunk; the detector's state is lost (reset() it)")
+            except KeyboardInterrupt as exc:
+                interrupted = exc
+        if interrupted is not None:
+            raise interrupted
 
     def _in_pieces(self, events, t_prev, labels, scores) -> tuple[int, int, int]:
         # checked whole first: a bad event in a later piece must not leave earlier ones done
