@@ -154,3 +154,25 @@ def test_bad_input_raises_and_changes_nothing():
         fd.push(np.array([139]), None, np.ones(1, dtype=np.int8))
     with pytest.raises(ConfigError):
         FusedWindowDetector("nope")
+
+
+@pytest.mark.parametrize("approach", ["baseline", "feature"])
+@pytest.mark.parametrize("jump_windows", [63, 64, 65, 200, 5000])
+def test_a_quiet_stretch_longer_than_the_bins_closes_empty_windows(approach, jump_windows):
+    # A horizon far past the newest event (a stalled sensor: advance_to) closes more windows
+    # than the bins hold; those windows saw no event. (They read past the bins once: the next
+    # row's counts, then memory past the array, and gave a spurious slip with garbage counts.)
+    t, labels, p = _stream(2)
+    th = Thresholds(12, 3, 2, sbias=0.1)
+    fd = FusedWindowDetector(approach, window_us=500)
+    fd.set_thresholds(th)
+    naive = NaiveFused(approach, 500, on=tuple(th.on_array()), off=tuple(th.off_array()))
+    half = t.size // 2
+    for a, b, horizon in ((0, half, None), (half, t.size, int(t[-1]) + jump_windows * 500),
+                          (t.size, t.size, int(t[-1]) + (jump_windows + 70) * 500)):
+        c0, c1, _ = fd.push(t[a:b], labels[a:b], p[a:b], horizon_us=horizon, action=JUDGE)
+        expect, _ = naive.push(t[a:b], labels[a:b], p[a:b], horizon, 2**62, "judge")
+        assert _rows(fd, c0, c1) == expect
+        assert _episodes(fd.ended()) == naive.ended
+    quiet = fd.out[:, fd.col - jump_windows:fd.col]
+    assert quiet[K.O_RAW].max() == 0 and not quiet[K.O_SLIP][5:].any()

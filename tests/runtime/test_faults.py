@@ -70,6 +70,29 @@ def test_stalled_source_closes_windows_on_time_without_false_slip(synthetic):
     assert p.episodes == [] and p.open_episode is None
 
 
+@pytest.mark.parametrize("silence_ms", [40, 250])
+def test_a_long_stall_in_a_slip_closes_silent_windows(synthetic, reference, silence_ms):
+    # More silent windows than the counting bins hold (64): they once read past the bins and
+    # came out with another window's counts or garbage, a spurious slip and a 90 % command.
+    ev = synthetic.events
+    onset = reference.episodes[0].start_us
+    p = Pipeline(TASK, geometry=synthetic.geometry)
+    part = ev[ev["t"] < onset + 3_000]  # into the slip, then the camera stalls
+    edges = np.searchsorted(part["t"], np.arange(int(part["t"][0]), int(part["t"][-1]) + 1000,
+                                                 1000))
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        p.feed(part[a:b])  # 1 ms packets, as a camera driver gives (the bins stay small)
+    t_last = p._t_max
+    step = p.advance_to(t_last + silence_ms * 1000)
+    quiet = step.counts.start_us > t_last
+    assert quiet.sum() >= silence_ms * 2 - 1
+    for name in ("raw", "edge", "corner", "on", "off"):
+        assert getattr(step.counts, name)[quiet].max() == 0, name
+    assert not step.slip[quiet][1:].any()  # (the hysteresis may hold one window)
+    assert len(p.episodes) == 1 and p.episodes[0].start_us == onset
+    assert [c.force_pct for c in p.commands] == [c.force_pct for c in reference.commands][:2]
+
+
 def test_stalled_live_source_advances_by_the_wall_clock(synthetic):
     ev = synthetic.events
     t0 = int(ev["t"][0])

@@ -262,21 +262,28 @@ def fused_windows(t, labels, p, has_labels, horizon, bound, action, tag, window_
     status = OK
     k = 0
     n_ep = 0
+    # windows past the bins (a horizon far beyond the newest event) saw no event
+    n_bins = bins.shape[1]
     while k < n_complete:
         ws = origin + (first + k) * w
         if ws >= bound:
             status = F_STOPPED
             break
-        raw = bins[ROW_RAW, k]
-        edge = bins[ROW_EDGE, k]
-        corner = bins[ROW_CORNER, k]
+        if k < n_bins:
+            raw = bins[ROW_RAW, k]
+            edge = bins[ROW_EDGE, k]
+            corner = bins[ROW_CORNER, k]
+            on = bins[ROW_ON, k]
+            off = bins[ROW_OFF, k]
+        else:
+            raw = edge = corner = on = off = 0
         c = col + k
         out[O_START, c] = ws
         out[O_RAW, c] = raw
         out[O_EDGE, c] = edge
         out[O_CORNER, c] = corner
-        out[O_ON, c] = bins[ROW_ON, k]
-        out[O_OFF, c] = bins[ROW_OFF, k]
+        out[O_ON, c] = on
+        out[O_OFF, c] = off
         out[O_TAG, c] = tag
         slip = False
         onset = False
