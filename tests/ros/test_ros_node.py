@@ -304,6 +304,9 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
     assert [r["force_pct"] for r in run.commands if r["status"] != 1] == \
         pytest.approx(expected_forces)
     assert run.episode_list()[0].start_us == onset
+    # after the data the node closes silent windows by its stall clock: nothing in them
+    silent = run.windows[run.windows["start_us"] > t_end]
+    assert len(silent) > 100 and silent["raw"].max() == 0
     # every F/T sample the player sent before ``~stop`` is in the log, in order: times (us) as
     # stamped, forces (N) and torques (N m) as sent
     sent = np.array([tuple(r) for r in got["wrench_sent"]], dtype=WRENCH_ROW)
