@@ -118,22 +118,8 @@ class FeatureDetector(ABC):
         scores = np.empty(n)
         if not self.has_score:
             scores.fill(np.nan)
-        if n == 0:
-            return labels, scores
-        if not (events.flags.c_contiguous and events.flags.writeable):
-            # one array type for the kernels: a strided or read-only one (np.frombuffer, a
-            # memory map) would be compiled apart, a few seconds each on a fresh install
-            events = np.array(events, order="C")
-        if self._bound is None or self._bound_to is not self.state:
-            # a subclass's own _run wins over an inherited _bind
-            self._bound = (self._run_checked if type(self)._run is not FeatureDetector._run
-                           else self._bind())
-            self._bound_to = self.state
-        bad, reason, last = self._bound(events, self._t_last, labels, scores)
-        if bad >= 0:
-            self._refuse(events, bad, reason)
-        self._t_last = last
-        self.events_seen += n
+        if n:
+            self._label_into(events, self._t_last, labels, scores)
         return labels, scores
 
     @property
@@ -159,20 +145,29 @@ class FeatureDetector(ABC):
         if n == 0:
             return labels
         labels.fill(0)
+        t_prev = self._t_last if t_floor is None or t_floor < self._t_last else t_floor
+        self._label_into(events, t_prev, labels, self._score_buf[:n])
+        return labels
+
+    def _label_into(self, events: np.ndarray, t_prev: int, labels: np.ndarray,
+                    scores: np.ndarray) -> None:
+        """The kernel call of a non-empty chunk (``labels`` zero): bind if the state is new,
+        label, raise on an invalid event (nothing changed then), advance."""
         flags = events.flags
         if not (flags.c_contiguous and flags.writeable):
-            events = np.array(events, order="C")  # (see process)
+            # one array type for the kernels: a strided or read-only one (np.frombuffer, a
+            # memory map) would be compiled apart, a few seconds each on a fresh install
+            events = np.array(events, order="C")
         if self._bound is None or self._bound_to is not self.state:
+            # a subclass's own _run wins over an inherited _bind
             self._bound = (self._run_checked if type(self)._run is not FeatureDetector._run
                            else self._bind())
             self._bound_to = self.state
-        t_prev = self._t_last if t_floor is None or t_floor < self._t_last else t_floor
-        bad, reason, last = self._bound(events, t_prev, labels, self._score_buf[:n])
+        bad, reason, last = self._bound(events, t_prev, labels, scores)
         if bad >= 0:
             self._refuse(events, bad, reason)
         self._t_last = last
-        self.events_seen += n
-        return labels
+        self.events_seen += events.shape[0]
 
     def _refuse(self, events: np.ndarray, bad: int, reason: int) -> None:
         e = events[bad]
