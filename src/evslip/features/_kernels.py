@@ -346,9 +346,7 @@ def harris_two(events, t_prev, arrival, counter, guess, queue_size, radius, widt
                        edge_threshold, has_edge, labels, scores, split, n)
         _sae_updates(events, other_arrival, other_counter, radius)
         return bad, reason, last, TWO_DONE if atomic_load(ctrl, CTRL_AWAKE) == 1 else TWO_PARKED
-    _harris_events(events, split, n, arrival, counter, guess, queue_size, radius, width, height,
-                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
-                   edge_threshold, has_edge, labels, scores, n, n)
+    _sae_updates(events[split:], arrival, counter, radius)  # (the worker labels the tail)
     share = ctrl[CTRL_SHARE]
     if atomic_load(ctrl, CTRL_DONE) == posted:
         share = max(SHARE_MIN, share - SHARE_STEP)  # the worker was first: give it more
@@ -396,14 +394,12 @@ def harris_solo(events, t_prev, arrival, counter, guess, queue_size, radius, wid
     """:func:`harris_kernel` on the caller's copy of the state, then the chunk's SAE updates on
     the worker's copy (a few ns an event). For a chunk too small to share, or while the worker
     is parked: between chunks the worker does not touch its copy."""
-    bad, reason, last = _first_invalid(events, width, height, t_prev)
-    if bad >= 0:
-        return bad, reason, last
-    n = events.shape[0]
-    _harris_events(events, 0, n, arrival, counter, guess, queue_size, radius, width, height,
-                   packed_smooth, packed_deriv, gauss, harris_k, corner_threshold,
-                   edge_threshold, has_edge, labels, scores, 0, n)
-    _sae_updates(events, other_arrival, other_counter, radius)
+    bad, reason, last = harris_kernel(events, t_prev, arrival, counter, guess, queue_size,
+                                      radius, width, height, packed_smooth, packed_deriv, gauss,
+                                      harris_k, corner_threshold, edge_threshold, has_edge,
+                                      labels, scores)
+    if bad < 0:
+        _sae_updates(events, other_arrival, other_counter, radius)
     return bad, reason, last
 
 

@@ -158,16 +158,20 @@ class FeatureDetector(ABC):
             # one array type for the kernels: a strided or read-only one (np.frombuffer, a
             # memory map) would be compiled apart, a few seconds each on a fresh install
             events = np.array(events, order="C")
+        bad, reason, last = self._ensure_bound()(events, t_prev, labels, scores)
+        if bad >= 0:
+            self._refuse(events, bad, reason)
+        self._t_last = last
+        self.events_seen += events.shape[0]
+
+    def _ensure_bound(self) -> Callable[..., tuple[int, int, int]]:
+        """The kernel call of the current state (bound on first use after a new state)."""
         if self._bound is None or self._bound_to is not self.state:
             # a subclass's own _run wins over an inherited _bind
             self._bound = (self._run_checked if type(self)._run is not FeatureDetector._run
                            else self._bind())
             self._bound_to = self.state
-        bad, reason, last = self._bound(events, t_prev, labels, scores)
-        if bad >= 0:
-            self._refuse(events, bad, reason)
-        self._t_last = last
-        self.events_seen += events.shape[0]
+        return self._bound
 
     def _refuse(self, events: np.ndarray, bad: int, reason: int) -> None:
         e = events[bad]

@@ -224,9 +224,7 @@ class HarrisDetector(FeatureDetector):
         chunks (its kernel loads first: a few ms, a few s if it compiles) rather than on the
         first chunk. Nothing with 1."""
         if self.threads == 2:
-            if self._bound is None or self._bound_to is not self.state:
-                self._bound = self._bind()
-                self._bound_to = self.state
+            self._ensure_bound()
             self._worker.start(wait_s=120.0)
 
     def close(self) -> None:
