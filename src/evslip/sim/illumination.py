@@ -75,7 +75,7 @@ class LedConfig:
         """Times in ``(t0_s, t1_s)`` where the path turns (start, far ends, centre), sorted.
 
         Between them the LED moves on a straight line at constant speed, so its field is
-        smooth in time there (what :class:`evslip.sim.simulation.VisionPipeline` relies on
+        smooth in time there (what :class:`evslip.sim.vision.VisionPipeline` relies on
         when it interpolates the field between key frames).
         """
         if self.amplitude_mm == 0 or self.speed_mm_s == 0 or t1_s <= t0_s:
