@@ -136,3 +136,13 @@ def test_on_unsorted_and_sensor_size_options(shapes, tmp_path, capsys):
     assert err.startswith("error: ") and "outside the 240x180 sensor" in err
     assert main(["detect", str(src), *args, "--height", "180"]) == 2
     assert "--width and --height go together" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("detector", ["fast", "arcstar"])
+def test_feature_approach_with_a_detector_without_edges_is_one_error_line(shapes, capsys,
+                                                                          detector):
+    code = main(["detect", str(shapes), "--approach", "feature", "--detector", detector,
+                 "--sampling", "0:0.005"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("error: ") and "labels no edges" in err and "Traceback" not in err

@@ -10,7 +10,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evslip.errors import ConfigError
-from evslip.sim.scenarios import SCENARIOS, Move, Scenario, make_scenario, vibration_offsets
+from evslip.sim.scenarios import (
+    SCENARIOS,
+    Move,
+    Scenario,
+    arm_settling_s,
+    make_scenario,
+    vibration_offsets,
+)
 from evslip.sim.truth import SlipThresholds, SlipTracker, slip_episodes
 
 
@@ -47,8 +54,45 @@ def test_scenarios_are_seeded_and_follow_the_paper():
     assert [p for _, p in man.grip_schedule] == [43.0, 63.0, 72.0]
     assert man.duration_s == 10.0
     noise = make_scenario("noise", led=True)
-    assert noise.lighting.led is not None and noise.lighting.led.start_s >= noise.sampling_s
+    assert noise.lighting.led is not None
     assert make_scenario("load-noise").lighting.led is not None
+
+
+def test_sampling_captures_the_static_uncertainty():
+    """Paper Sec. IV-B: "Mechanical vibrations and illumination uncertainties in static
+    condition are also captured in the sampling process" (issue 14: they started after it)."""
+    for name, params in (("noise", {}), ("load-noise", {}), ("manipulation", {"led": True})):
+        sc = make_scenario(name, seed=4, **params)
+        assert sc.vibration.rms_m > 0 and sc.vibration.start_s < sc.sampling_s, name
+        assert sc.lighting.led.start_s < sc.sampling_s, name
+        old = make_scenario(name, seed=4, noise_in_sampling=False, **params)
+        assert old.vibration.start_s >= old.sampling_s
+        assert old.lighting.led.start_s >= old.sampling_s
+    # robot actions stay out of sampling
+    assert all(m.start_s >= sc.sampling_s for m in sc.moves)
+
+
+def test_load_test_drops_the_weight_once_the_arm_is_stationed():
+    settle = arm_settling_s()
+    assert settle == pytest.approx(8 * 1.3 / 12.0)  # 4 / (zeta omega_n) of the 1.3 kg, 12 N s/m arm
+    for seed in range(10):
+        sc = make_scenario("load", seed=seed)
+        ph = {p.name: p for p in sc.phases}
+        assert ph["stationed"].start_s == pytest.approx(ph["hold"].start_s + settle)
+        assert ph["stationed"].end_s == ph["load"].start_s == sc.drop.time_s
+        assert 0.3 <= sc.drop.time_s - ph["stationed"].start_s <= 0.7
+        assert sc.drop.time_s + 0.5 <= sc.duration_s
+
+
+def test_manipulation_lowers_to_surface_contact():
+    man = make_scenario("manipulation", seed=2)
+    lower = man.moves[3]
+    # back to the grasp height, where the box stood on the table: no overtravel
+    assert man.arm_offset(lower.end_s + 0.01)[0][2] == pytest.approx(0.0, abs=1e-12)
+    old = make_scenario("manipulation", seed=2, lower_overtravel_m=0.02)
+    assert old.arm_offset(old.moves[3].end_s + 0.01)[0][2] == pytest.approx(-0.02)
+    with pytest.raises(ConfigError):
+        make_scenario("manipulation", lower_overtravel_m=-0.01)
 
 
 def test_bad_scenarios_are_refused():
@@ -79,8 +123,8 @@ def test_move_profile_reaches_its_target_within_its_limits(dist, speed, accel):
     assert np.allclose(mid[5:-5], prog[5:-5, 1], atol=accel * (times[1] - times[0]) * 2)
 
 
-def test_vibration_has_its_rms_and_starts_after_sampling():
-    sc = make_scenario("noise", seed=3)
+def test_vibration_has_its_rms_and_starts_when_told():
+    sc = make_scenario("noise", seed=3, noise_in_sampling=False)
     f = vibration_offsets(sc.vibration, seed=3)
     assert not f(sc.sampling_s - 0.01)[0].any()
     ts = np.arange(sc.sampling_s + 0.5, sc.sampling_s + 20.5, 0.001)

@@ -34,6 +34,25 @@ APPROACHES = {"baseline": K.MODE_BASELINE, "feature": K.MODE_FEATURE, "edge": K.
               "corner": K.MODE_CORNER}
 #: Approaches that need a feature detector's labels.
 NEEDS_FEATURES = frozenset({"feature", "edge", "corner"})
+#: Approaches that count edge events: a detector without an edge class can never fire them.
+NEEDS_EDGES = frozenset({"feature", "edge"})
+
+
+def check_labels_fit(approach: str, detector) -> None:
+    """Refuse an approach that counts edges with a feature detector that labels none.
+
+    e-FAST, ARC* and e-Harris without an edge threshold (the ``rpg`` preset) label corners and
+    flat events only, so the edge count stays 0 and ``feature`` (edge AND corner) or ``edge``
+    could never flag a slip: a silent, always-negative detector, refused here instead.
+    ``detector`` is a feature detector (its ``emits_edges``); anything without that attribute
+    is trusted.
+    """
+    if approach in NEEDS_EDGES and getattr(detector, "emits_edges", True) is False:
+        name = getattr(detector, "name", type(detector).__name__)
+        what = ("edge AND corner counts" if approach == "feature" else "edge counts")
+        raise ConfigError(f"the {approach} approach needs {what}, and the {name} detector labels "
+                          "no edges (it could never flag a slip): use harris with an edge "
+                          "threshold (preset paper), or the corner approach")
 
 
 @dataclass(frozen=True)

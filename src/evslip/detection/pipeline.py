@@ -31,6 +31,7 @@ from evslip.detection.detectors import (
     APPROACHES,
     NEEDS_FEATURES,
     SlipDecisions,
+    check_labels_fit,
     make_slip_detector,
 )
 from evslip.detection.episodes import Episode, find_episodes
@@ -191,10 +192,7 @@ def detect(events: EventArray | np.ndarray, *, approach: str, detector: str = "h
 
         clock = time.perf_counter()
         feature_detector = make_detector(detector, preset=preset, geometry=events.geometry)
-        if approach == "edge" and not feature_detector.emits_edges:
-            raise ConfigError(f"the edge approach counts edge events, and {detector} "
-                              f"({preset or 'default'} preset) labels none: use harris with an "
-                              "edge threshold, or the corner approach")
+        check_labels_fit(approach, feature_detector)
         labels, _ = feature_detector.process(events)
         timing["features_s"] = time.perf_counter() - clock
         det_name = detector

@@ -48,8 +48,8 @@ SUPPRESSION_FUNC = "evslip.experiments.suppression:suppression_trial"
 #: whose full-frame DVS update costs 10-20 s of CPU per simulated second on a 2-core box.
 QUICK_PARAMS: dict[str, dict[str, Any]] = {
     "noise": {"duration_s": 1.0, "sampling_s": 0.3, "led": False},
-    "load": {"duration_s": 2.5, "sampling_s": 0.3, "lift_m": 0.1},
-    "load-noise": {"duration_s": 2.5, "sampling_s": 0.3, "lift_m": 0.1, "led": False},
+    "load": {"duration_s": 3.2, "sampling_s": 0.3, "lift_m": 0.1},
+    "load-noise": {"duration_s": 3.2, "sampling_s": 0.3, "lift_m": 0.1, "led": False},
     "manipulation": {"sampling_s": 0.3, "led": False},
 }
 
@@ -108,9 +108,12 @@ def trial_seed(base_seed: int, index: int) -> int:
 
 
 def _v(approach: str, detector: str = "harris", window_us: int = 500,
-       scale: float = 1.0) -> dict:
-    return {"approach": approach, "detector": detector, "window_us": window_us,
-            "threshold_scale": scale}
+       scale: float = 1.0, edge_detector: str | None = None) -> dict:
+    v = {"approach": approach, "detector": detector, "window_us": window_us,
+         "threshold_scale": scale}
+    if edge_detector is not None:
+        v["edge_detector"] = edge_detector
+    return v
 
 
 @dataclass(frozen=True)
@@ -158,21 +161,31 @@ def _variant_stats(results: list[dict], key: str) -> dict:
             "chance_pct": 100.0 * _mean([v["n_false"] > 0 for v in vs]) if vs else math.nan}
 
 
-def _confusion(results: list[dict], key: str):
+def _judged(r: dict, key: str, whole_task: bool) -> tuple[dict, list[int]]:
+    """A variant's verdict and the true onsets it was judged against (protocol or whole task)."""
+    v = r["variants"][key]
+    if whole_task:
+        return v.get("whole_task", v), r["truth"].get("whole_task_onsets_us",
+                                                      r["truth"]["onsets_us"])
+    return v, r["truth"]["onsets_us"]
+
+
+def _confusion(results: list[dict], key: str, whole_task: bool = False):
     from evslip.detection.metrics import TrialOutcome as DetOutcome
     from evslip.detection.metrics import confusion_matrix
 
-    outs = [DetOutcome(r["variants"][key]["label"],
-                       r["truth"]["onsets_us"][0] if r["truth"]["onsets_us"] else None,
-                       r["variants"][key]["first_detection_us"], r["variants"][key]["latency_us"],
-                       r["variants"][key]["n_episodes"]) for r in results]
+    outs = []
+    for r in results:
+        v, onsets = _judged(r, key, whole_task)
+        outs.append(DetOutcome(v["label"], onsets[0] if onsets else None,
+                               v["first_detection_us"], v["latency_us"], v["n_episodes"]))
     return confusion_matrix(outs)
 
 
 def aggregate_accuracy(exp: Experiment, results: list[dict], failed: list[dict]) -> dict:
     paper = PAPER_TABLE_I if exp.name == "accuracy" else PAPER_TABLE_II
     rows, verdicts, matrices, claims = [], [], {}, []
-    labels_rows = []
+    labels_rows, whole_rows = [], []
     acc = {}
     for key, name in (("baseline-500us", "baseline"), ("feature-harris-500us", "feature")):
         cm = _confusion(results, key)
@@ -190,6 +203,12 @@ def aggregate_accuracy(exp: Experiment, results: list[dict], failed: list[dict])
         labels_rows.append([name, cm.tp, cm.fp_slip + cm.fp_free, cm.fn, cm.tn, cm.n_trials,
                             _mean(lat) / 1000 if lat else math.nan])
         acc[name] = float(pct[0, 0])
+        whole = _confusion(results, key, whole_task=True)
+        wl = [_judged(r, key, True)[0] for r in results]
+        wlat = [v["latency_us"] for v in wl if v["label"] == "TP"]
+        whole_rows.append([name, float(whole.percent[0, 0]), float(whole.percent[0, 1]),
+                           whole.tp, whole.fp_slip + whole.fp_free, whole.fn, whole.tn,
+                           _mean(wlat) / 1000 if wlat else math.nan])
     ok = acc["feature"] > acc["baseline"]
     claims.append({"claim": "the feature-based approach is more accurate than the baseline",
                    "measured": f"TP {acc['feature']:.0f} % vs {acc['baseline']:.0f} %",
@@ -205,6 +224,11 @@ def aggregate_accuracy(exp: Experiment, results: list[dict], failed: list[dict])
              "mean latency of timely detections", "header": [
                  "approach", "TP", "FP", "FN", "TN", "trials", "latency ms"],
              "rows": labels_rows},
+            {"id": "whole_task", "caption": "Not the paper's protocol: the same trials judged "
+             "over the whole task, from the end of sampling (grasp and lift included), the "
+             "detector's state fresh there", "header": [
+                 "approach", "actual slip: Slip %", "actual slip: No-Slip %", "TP", "FP", "FN",
+                 "TN", "latency ms"], "rows": whole_rows},
         ],
         "claims": claims, "matrices": matrices,
     }
@@ -305,29 +329,49 @@ def aggregate_features(exp, results, failed):
                      "ylabel": "false slips / s"}}
 
 
+_DETECTORS = ("harris", "fast", "arcstar")
+#: The two like-for-like comparisons of the corner detectors: (name, variant key of detector d
+#: at window w, caption).
+_DETECTOR_COMPARISONS = (
+    ("corners", lambda d, w: f"corner-{d}-{w}us",
+     "(a) corners alone: the corner-only detector with each detector's corners"),
+    ("edges+corners", lambda d, w: f"feature-{d}-edges_harris-{w}us",
+     "(b) feature-based: e-Harris's edges AND each detector's corners"),
+)
+
+
 def aggregate_detectors(exp, results, failed):
-    names = [(f"feature-{d}-{w}us", f"{d} {w / 1000:g} ms") for w in (500, 10000)
-             for d in ("harris", "fast", "arcstar")]
-    stats, table = _false_table(results, names, "False slips of the feature-based detector "
-                                "with each corner detector (illumination + vibration, no slip)")
-    claims = []
-    for w in (500, 10000):
-        fs = {d: stats[f"feature-{d}-{w}us"]["false_per_s"] for d in ("harris", "fast", "arcstar")}
-        best = min(fs.values())
-        claims.append({"claim": f"e-Harris fewest false slips at {w / 1000:g} ms",
-                       "measured": ", ".join(f"{d} {v:.3g}/s" for d, v in fs.items()),
-                       "paper": "e-Harris fewest",
-                       "verdict": _compare(list(fs.values()), fs["harris"] <= best,
-                                           "e-Harris fewest", "another detector has fewer")})
-        claims.append({"claim": f"ARC* worse than e-FAST at {w / 1000:g} ms",
-                       "measured": f"arcstar {fs['arcstar']:.3g}/s, fast {fs['fast']:.3g}/s",
-                       "paper": "ARC* worse than e-FAST consistently",
-                       "verdict": _compare(list(fs.values()), fs["arcstar"] > fs["fast"],
-                                           "ARC* worse", "ARC* not worse")})
-    bars = {d: [stats[f"feature-{d}-{w}us"]["false_per_s"] for w in (500, 10000)]
-            for d in ("harris", "fast", "arcstar")}
-    return {"tables": [table], "claims": claims,
-            "bars": {"groups": ["0.5 ms", "10 ms"], "bars": bars, "ylabel": "false slips / s"}}
+    tables, claims, bars = [], [], {}
+    for cmp_name, key_of, caption in _DETECTOR_COMPARISONS:
+        names = [(key_of(d, w), f"{d} {w / 1000:g} ms") for w in (500, 10000)
+                 for d in _DETECTORS]
+        stats, table = _false_table(results, names, f"{caption}; false slips under "
+                                    "illumination + vibration, no slip",
+                                    id_=f"false_slips_{cmp_name.replace('+', '_')}")
+        tables.append(table)
+        for w in (500, 10000):
+            fs = {d: stats[key_of(d, w)]["false_per_s"] for d in _DETECTORS}
+            best = min(fs.values())
+            claims.append({"claim": f"{cmp_name}: e-Harris fewest false slips at "
+                           f"{w / 1000:g} ms",
+                           "measured": ", ".join(f"{d} {v:.3g}/s" for d, v in fs.items()),
+                           "paper": "e-Harris fewest",
+                           "verdict": _compare(list(fs.values()), fs["harris"] <= best,
+                                               "e-Harris fewest", "another detector has fewer")})
+            claims.append({"claim": f"{cmp_name}: ARC* worse than e-FAST at {w / 1000:g} ms",
+                           "measured": f"arcstar {fs['arcstar']:.3g}/s, fast {fs['fast']:.3g}/s",
+                           "paper": "ARC* worse than e-FAST consistently",
+                           "verdict": _compare(list(fs.values()), fs["arcstar"] > fs["fast"],
+                                               "ARC* worse", "ARC* not worse")})
+        for d in _DETECTORS:
+            bars[f"{d} ({cmp_name})"] = [stats[key_of(d, w)]["false_per_s"] for w in (500, 10000)]
+    return {"tables": tables, "claims": claims,
+            "bars": {"groups": ["0.5 ms", "10 ms"], "bars": bars, "ylabel": "false slips / s"},
+            "notes": ["e-FAST and ARC* label corners only (no edge class), so the paper's "
+                      "edge AND corner detector cannot fire with their labels alone; evslip "
+                      "refuses that combination. The comparison is made (a) on corners alone "
+                      "and (b) with e-Harris's edges AND each detector's corners (with e-Harris "
+                      "on both sides, (b) is the paper's feature-based detector)."]}
 
 
 def aggregate_suppression(exp, results, failed):
@@ -398,21 +442,31 @@ def aggregate_suppression(exp, results, failed):
 
 # -- the registry -------------------------------------------------------------------------------
 _NOISE_PROTOCOL = ("The 'noise' scenario (Sec. V-B illumination test): the box is held at 5 N "
-                   "per contact, lifted; after a quiet 1 s sampling stage the LED on the other "
-                   "arm moves up, down, right and left and the compliant arm vibrates. Nothing "
-                   "slips, so every detected slip is false. Thresholds are sampled over the "
-                   "quiet stage, S_bias 10 %.")
+                   "per contact, lifted; the LED on the other arm moves up, down, right and "
+                   "left and the compliant arm vibrates, from the start: the 1 s sampling stage "
+                   "captures them ('Mechanical vibrations and illumination uncertainties in "
+                   "static condition are also captured in the sampling process'). Nothing "
+                   "slips, so every slip detected after sampling is false. S_bias 10 %.")
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("accuracy", "Slip detection accuracy (Table I)",
                "The 'load' scenario (Sec. V-A): grasp at 5 N per contact, lift 50 cm, hold, drop "
-               "200 g from 4-8 cm. Thresholds sampled over the quiet first second; a trial is TP "
-               "when the first episode starts within [-10 ms, +50 ms] of the true onset, FP when "
-               "one starts earlier, FN when none by then.",
-               "load", 50, (_v("baseline"), _v("feature")), aggregate_accuracy),
+               "200 g from 4-8 cm. Thresholds sampled over the first second (before the grasp). "
+               "As the paper's load test, detections are judged once the arm is stationed: "
+               "from the arm's 2 % settling time after the lift (phase 'stationed', "
+               "evslip.sim.scenarios.arm_settling_s) to the end, the detector's state fresh "
+               "there. A trial is TP when the first episode starts within [-10 ms, +50 ms] of "
+               "the true onset, FP when one starts earlier, FN when none by then. The same "
+               "trials judged over the whole task are reported apart (not the paper's "
+               "protocol).",
+               "load", 50, (_v("baseline"), _v("feature")), aggregate_accuracy,
+               params={"judge_from_phase": "stationed"}),
     Experiment("accuracy-noise", "Detection of actual slips under uncertainty (Table II)",
                "The 'load-noise' scenario: the load test under the moving LED and arm vibration "
-               "(Sec. V-B). Classified as in 'accuracy'.",
-               "load-noise", 25, (_v("baseline"), _v("feature")), aggregate_accuracy),
+               "(Sec. V-B), both already on during sampling (the paper: 'Mechanical vibrations "
+               "and illumination uncertainties in static condition are also captured in the "
+               "sampling process'). Judged and classified as in 'accuracy'.",
+               "load-noise", 25, (_v("baseline"), _v("feature")), aggregate_accuracy,
+               params={"judge_from_phase": "stationed"}),
     Experiment("sampling-rate", "Sampling rate: 0.5 ms vs 10 ms windows", _NOISE_PROTOCOL,
                "noise", 16, (_v("baseline"), _v("feature"), _v("baseline", window_us=10_000),
                              _v("feature", window_us=10_000)), aggregate_sampling),
@@ -423,11 +477,14 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                aggregate_noise_levels),
     Experiment("features", "Single vs multiple features", _NOISE_PROTOCOL, "noise", 16,
                (_v("edge"), _v("corner"), _v("feature")), aggregate_features),
-    Experiment("detectors", "Corner detectors inside the feature-based detector",
+    Experiment("detectors", "Corner detectors compared like for like",
                _NOISE_PROTOCOL + " e-Harris (paper preset), e-FAST (rpg) and ARC* (reference) at "
-               "0.5 ms and 10 ms.", "noise", 3,
-               tuple(_v("feature", d, w) for w in (500, 10_000) for d in ("harris", "fast",
-                                                                           "arcstar")),
+               "0.5 ms and 10 ms, (a) on corners alone (corner-only detector) and (b) with "
+               "e-Harris's edges AND each detector's corners (e-FAST and ARC* label no edges, so "
+               "the edge AND corner detector cannot fire with their labels alone).", "noise", 3,
+               tuple(_v("corner", d, w) for w in (500, 10_000) for d in _DETECTORS)
+               + tuple(_v("feature", d, w, edge_detector="harris") for w in (500, 10_000)
+                       for d in _DETECTORS),
                aggregate_detectors),
     Experiment("suppression", "Slip suppression in the complete manipulation task (Table IV)",
                "The 'manipulation' scenario closed loop (Sec. VI-B): caging at 2 %, a 5 cm lift "
@@ -483,7 +540,7 @@ def build_specs(exp: Experiment, *, trials: int | None = None, seed: int = 0,
         params = {"scenario": exp.scenario,
                   "scenario_params": _scenario_params(exp.scenario, quick),
                   "variants": [dict(v) for v in (variants or exp.variants)],
-                  "keep_series": i == 0}
+                  "keep_series": i == 0, **exp.params}
         params.update(overrides.get(i, {}))
         specs.append(TrialSpec(exp.name, i, trial_seed(seed, i), DETECTION_FUNC, params))
     return specs

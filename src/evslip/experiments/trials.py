@@ -29,12 +29,29 @@ SERIES_POINTS = 4000
 
 
 def variant_key(v: Mapping[str, Any]) -> str:
-    """A readable, unique name of a detector variant, e.g. ``feature-harris-500us-x3``."""
+    """A readable, unique name of a detector variant, e.g. ``feature-harris-500us-x3``, or
+    ``feature-fast-edges_harris-500us`` (e-FAST's corners AND e-Harris's edges)."""
     approach = v["approach"]
     det = "" if approach == "baseline" else f"-{v.get('detector', 'harris')}"
+    edge = v.get("edge_detector")
+    det += "" if approach == "baseline" or not edge else f"-edges_{edge}"
     scale = float(v.get("threshold_scale", 1.0))
     sp = "" if scale == 1.0 else f"-x{scale:g}"
     return f"{approach}{det}-{int(v.get('window_us', 500))}us{sp}"
+
+
+def combine_labels(corner_labels: np.ndarray, edge_labels: np.ndarray) -> np.ndarray:
+    """Corners of one detector, edges of another: the like-for-like corner comparison.
+
+    An event is a corner when the corner detector says so, else an edge when the edge detector
+    says so, else flat. With the same detector on both sides this is its own labelling.
+    """
+    from evslip.features import CORNER, EDGE, FLAT
+
+    out = np.full(corner_labels.shape, FLAT, dtype=np.int8)
+    out[edge_labels == EDGE] = EDGE
+    out[corner_labels == CORNER] = CORNER
+    return out
 
 
 def _check_variants(variants: Sequence[Mapping[str, Any]]) -> list[dict]:
@@ -48,6 +65,9 @@ def _check_variants(variants: Sequence[Mapping[str, Any]]) -> list[dict]:
         v.setdefault("detector", "harris")
         if v["detector"] not in DETECTOR_PRESETS:
             raise ConfigError(f"variant {v!r}: unknown detector {v['detector']!r}")
+        v.setdefault("edge_detector", None)
+        if v["edge_detector"] is not None and v["edge_detector"] not in DETECTOR_PRESETS:
+            raise ConfigError(f"variant {v!r}: unknown edge detector {v['edge_detector']!r}")
         v.setdefault("window_us", 500)
         v.setdefault("threshold_scale", 1.0)
         if not float(v["threshold_scale"]) > 0:
@@ -94,7 +114,7 @@ def _ft_series(wrench: np.ndarray) -> dict:
 def detection_trial(*, seed: int, scenario: str, variants: Sequence[Mapping[str, Any]],
                     scenario_params: Mapping[str, Any] | None = None, noise: str = "davis240c",
                     sbias: float = 0.1, tolerance_us: tuple[int, int] = (10_000, 50_000),
-                    keep_series: bool = False) -> dict:
+                    keep_series: bool = False, judge_from_phase: str | None = None) -> dict:
     """Simulate one trial of ``scenario`` and judge it with every detector variant.
 
     Parameters
@@ -107,12 +127,20 @@ def detection_trial(*, seed: int, scenario: str, variants: Sequence[Mapping[str,
     variants:
         Dicts with ``approach`` (baseline, feature, edge, corner), ``detector`` (harris, fast,
         arcstar), ``window_us`` and ``threshold_scale`` (the noise set point: thresholds are
-        ``scale x`` the sampled ones, the floor applied first; 1 = the paper's detector).
+        ``scale x`` the sampled ones, the floor applied first; 1 = the paper's detector), and
+        optionally ``edge_detector``: edges from that detector, corners from ``detector``
+        (:func:`combine_labels`). An approach that counts edges with a detector that labels
+        none is refused (:func:`evslip.detection.detectors.check_labels_fit`).
     sbias, tolerance_us:
         Sampling bias; ``(before, after)`` tolerance of a timely detection
         (:class:`evslip.detection.Tolerance`).
     keep_series:
         Also return the per-window counts and decisions and the F/T series (for figures).
+    judge_from_phase:
+        Judge the detections from the start of this scenario phase on (the load test's
+        ``"stationed"``: the paper judges once the arm is stationed after the lift), with the
+        detector's state fresh there; the judgement from the end of sampling is returned too,
+        as ``whole_task``. ``None``: judge from the end of sampling only.
 
     Returns
     -------
@@ -131,7 +159,7 @@ def detection_trial(*, seed: int, scenario: str, variants: Sequence[Mapping[str,
         make_slip_detector,
         slip_free_intervals,
     )
-    from evslip.detection.detectors import SlipDecisions
+    from evslip.detection.detectors import SlipDecisions, check_labels_fit
     from evslip.features import make_detector
 
     variants = _check_variants(variants)
@@ -146,59 +174,106 @@ def detection_trial(*, seed: int, scenario: str, variants: Sequence[Mapping[str,
     sampling_end_us = int(truth["sampling_us"][1])
     # Sampling in seconds from the first event: exactly the scenario's quiet stage.
     sampling = (0.0, (sampling_end_us - t_first) * 1e-6)
-    onsets = [int(o) for o in truth["slip_onsets_us"] if o >= sampling_end_us]
-    onset = onsets[0] if onsets else None
-    free = slip_free_intervals(sampling_end_us, t_last + 1, onsets, tolerance=tol)
+    judge_us = sampling_end_us
+    if judge_from_phase is not None:
+        starts = {ph["name"]: int(ph["start_us"]) for ph in truth["phases"]}
+        if judge_from_phase not in starts:
+            raise ConfigError(f"scenario {scenario!r} has no phase {judge_from_phase!r}; it has "
+                              f"{', '.join(starts)}")
+        judge_us = max(sampling_end_us, starts[judge_from_phase])
+    # (label, from): the protocol's judgement, and the whole task's when they differ
+    intervals = [("protocol", judge_us)] + ([("whole_task", sampling_end_us)]
+                                            if judge_us != sampling_end_us else [])
 
+    detectors: dict[str, Any] = {}
     labels: dict[str, np.ndarray] = {}
+
+    def labels_of(name: str) -> np.ndarray:
+        if name not in labels:
+            det = make_detector(name, preset=DETECTOR_PRESETS[name], geometry=events.geometry)
+            detectors[name] = det
+            labels[name] = det.process(events)[0]
+        return labels[name]
+
+    variant_labels: dict[str, np.ndarray | None] = {}
     for v in variants:
-        if v["approach"] != "baseline" and v["detector"] not in labels:
-            det = make_detector(v["detector"], preset=DETECTOR_PRESETS[v["detector"]],
-                                geometry=events.geometry)
-            labels[v["detector"]] = det.process(events)[0]
+        if v["approach"] == "baseline":
+            variant_labels[v["key"]] = None
+            continue
+        corners = labels_of(v["detector"])
+        edge_src = v["edge_detector"] or v["detector"]
+        edges = labels_of(edge_src)
+        check_labels_fit(v["approach"], detectors[edge_src])
+        variant_labels[v["key"]] = (corners if edge_src == v["detector"]
+                                    else combine_labels(corners, edges))
 
     out_variants: dict[str, dict] = {}
     series: dict[str, Any] = {}
+    judged: dict[str, dict] = {}
+    for name, t_from in intervals:
+        onsets = [int(o) for o in truth["slip_onsets_us"] if o >= t_from]
+        judged[name] = {"from_us": t_from, "onsets": onsets,
+                        "free": slip_free_intervals(t_from, t_last + 1, onsets, tolerance=tol)}
+
+    def judge(res, th, approach: str, t_from: int):
+        """Decisions of a detector whose monitoring starts at ``t_from`` (state fresh there)."""
+        first = int(np.searchsorted(res.windows.start_us, t_from, side="left"))
+        dec = SlipDecisions.concatenate([
+            SlipDecisions.off(res.windows.select(slice(0, first))),
+            make_slip_detector(approach, th).update(res.windows.select(slice(first, None)))])
+        return dec, find_episodes(dec)
+
     for v in variants:
-        lab = None if v["approach"] == "baseline" else labels[v["detector"]]
+        lab = variant_labels[v["key"]]
         res = detect(events, approach=v["approach"], window_us=int(v["window_us"]),
                      sampling=sampling, sbias=sbias, labels=lab)
         th = res.thresholds
-        episodes = res.episodes
         scale = float(v["threshold_scale"])
         if scale != 1.0:
             # Noise set point: the sampled thresholds (after the floor) times ``scale``.
             th = Thresholds(th.off("raw") * scale, th.off("edge") * scale,
                             th.off("corner") * scale, th.sbias, th.floor)
-            first = int(np.searchsorted(res.windows.start_us, res.sampling_us[1], side="left"))
-            dec = SlipDecisions.concatenate([
-                SlipDecisions.off(res.windows.select(slice(0, first))),
-                make_slip_detector(v["approach"], th).update(res.windows.select(slice(first, None)))])
-            episodes = find_episodes(dec)
-        else:
-            dec = res.decisions
-        starts = [int(e.start_us) for e in episodes]
-        outcome = classify_trial(episodes, onset, tolerance=tol)
-        n_false = sum(1 for s in starts for a, b in free if a <= s < b)
-        out_variants[v["key"]] = {
+        entry: dict[str, Any] = {
             "approach": v["approach"], "detector": None if v["approach"] == "baseline"
-            else v["detector"], "window_us": int(v["window_us"]), "threshold_scale": scale,
-            "thresholds": th.to_json(), "n_episodes": len(starts),
-            "episode_starts_us": starts[:MAX_STARTS], "label": outcome.label,
-            "latency_us": outcome.latency_us, "first_detection_us": outcome.first_detection_us,
-            "n_false": int(n_false), "false_per_s": false_slips_per_second(episodes, free),
-            "incipient": None if not episodes else episodes[0].to_json()["incipient"],
-        }
+            else v["detector"], "edge_detector": None if v["approach"] == "baseline"
+            else (v["edge_detector"] or v["detector"]), "window_us": int(v["window_us"]),
+            "threshold_scale": scale, "thresholds": th.to_json()}
+        for name, t_from in intervals:
+            if scale == 1.0 and t_from == res.sampling_us[1]:
+                dec, episodes = res.decisions, res.episodes
+            else:
+                dec, episodes = judge(res, th, v["approach"], t_from)
+            j = judged[name]
+            starts = [int(e.start_us) for e in episodes]
+            onset = j["onsets"][0] if j["onsets"] else None
+            outcome = classify_trial(episodes, onset, tolerance=tol)
+            n_false = sum(1 for s in starts for a, b in j["free"] if a <= s < b)
+            verdict = {
+                "judged_from_us": t_from, "n_episodes": len(starts),
+                "episode_starts_us": starts[:MAX_STARTS], "label": outcome.label,
+                "latency_us": outcome.latency_us,
+                "first_detection_us": outcome.first_detection_us, "n_false": int(n_false),
+                "false_per_s": false_slips_per_second(episodes, j["free"]),
+                "incipient": None if not episodes else episodes[0].to_json()["incipient"]}
+            if name == "protocol":
+                entry.update(verdict)
+                protocol_dec = dec
+            else:
+                entry[name] = verdict
+        out_variants[v["key"]] = entry
         if keep_series:
             w = res.windows
             series[v["key"]] = _downsample(w.start_us, {"raw": w.raw, "edge": w.edge,
-                                                        "corner": w.corner, "slip": dec.slip},
+                                                        "corner": w.corner,
+                                                        "slip": protocol_dec.slip},
                                            int(v["window_us"]))
     out = {
         "scenario": scenario, "scenario_params": dict(scenario_params or {}), "noise": noise,
         "n_events": int(ev.size), "t_first_us": t_first, "t_last_us": t_last,
-        "truth": {"onsets_us": onsets, "sampling_us": [0, sampling_end_us],
-                  "slip_free_s": sum(b - a for a, b in free) * 1e-6,
+        "truth": {"onsets_us": judged["protocol"]["onsets"], "sampling_us": [0, sampling_end_us],
+                  "judged_from_us": judge_us, "judge_from_phase": judge_from_phase,
+                  "whole_task_onsets_us": judged.get("whole_task", judged["protocol"])["onsets"],
+                  "slip_free_s": sum(b - a for a, b in judged["protocol"]["free"]) * 1e-6,
                   "episodes": truth["slip_episodes"], "phases": truth["phases"],
                   "drop_us": truth.get("drop_us")},
         "variants": out_variants,
@@ -208,4 +283,4 @@ def detection_trial(*, seed: int, scenario: str, variants: Sequence[Mapping[str,
     return out
 
 
-__all__ = ["DETECTOR_PRESETS", "detection_trial", "run_scenario", "variant_key"]
+__all__ = ["DETECTOR_PRESETS", "combine_labels", "detection_trial", "run_scenario", "variant_key"]

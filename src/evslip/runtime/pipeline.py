@@ -57,7 +57,7 @@ import numpy as np
 from evslip.core import EVENT_DTYPE, SensorGeometry
 from evslip.detection import _kernels as DK
 from evslip.detection.calibration import MIN_SAMPLING_WINDOWS, NoiseSampler, Thresholds
-from evslip.detection.detectors import NEEDS_FEATURES
+from evslip.detection.detectors import NEEDS_FEATURES, check_labels_fit
 from evslip.detection.episodes import Episode
 from evslip.detection.fused import COUNT, JUDGE, SAMPLE, FusedWindowDetector
 from evslip.detection.windows import WindowCounts
@@ -286,6 +286,8 @@ class Pipeline:
 
             feature_detector = make_detector(task.detector, preset=task.preset, geometry=geometry,
                                              threads=feature_threads)
+        if self.uses_features:
+            check_labels_fit(task.approach, feature_detector)
         self.features = feature_detector
         # FeatureDetector.label: process() without its argument checks and allocations
         self._label = (feature_detector.label if hasattr(feature_detector, "label")

@@ -5,8 +5,13 @@ parameters (``SCENARIOS[name](seed=..., **params)`` or :func:`make_scenario`). T
 everything random in the script (drop height and time, the grasp offset, the vibration and the
 LED path), so a scenario name plus a seed names one trial exactly.
 
-Every scenario starts with a quiet **sampling** stage: nothing moves, the lights are steady,
-and the detector can learn its noise thresholds (paper Sec. IV-B, "Sampling Stage").
+Every scenario starts with a **sampling** stage in which the robot does nothing (no move, no
+grip command, no weight) and the detector learns its noise thresholds (paper Sec. IV-B,
+"Sampling Stage"). The paper: "Mechanical vibrations and illumination uncertainties in static
+condition are also captured in the sampling process", so in the scenarios with uncertainty the
+arm's vibration and the moving LED are already on during sampling (``noise_in_sampling=True``,
+the default; ``False`` keeps sampling quiet and starts them after it, this project's protocol
+before issue 14).
 
 ========================  ====================================================================
 ``noise``                 static grasp at 5 N per contact, lifted; after sampling the LED on the
@@ -19,7 +24,7 @@ and the detector can learn its noise thresholds (paper Sec. IV-B, "Sampling Stag
                           of actual slips under uncertainty").
 ``lift-slip``             too little grip while lifting: the fingers slide along the box.
 ``manipulation``          caging, a 5 cm lift that slips under caging, lift, a fast 0.45 m move
-                          at 1 m/s, loading with 200 g, lowering with surface contact, release
+                          at 1 m/s, loading with 200 g, lowering to surface contact, release
                           (Sec. VI-B, Figs. 11-12). Open loop it replays the paper's grip
                           commands (43 %, 63 %, 72 %); a closed-loop run disables them.
 ========================  ====================================================================
@@ -252,12 +257,10 @@ class Scenario:
         for a, b in zip(ordered, ordered[1:], strict=False):
             if b.start_s < a.end_s - 1e-9:
                 raise ConfigError(f"scenario {self.name!r}: moves overlap at {b.start_s} s")
-        if self.vibration.rms_m > 0 and self.vibration.start_s < self.sampling_s:
-            raise ConfigError(f"scenario {self.name!r}: vibration during the sampling stage")
+        # Vibration and the moving LED may run during sampling (the paper samples the static
+        # condition's uncertainty); robot actions and the weight may not.
         if self.drop is not None and self.drop.time_s < self.sampling_s:
             raise ConfigError(f"scenario {self.name!r}: weight dropped during sampling")
-        if self.lighting.led is not None and self.lighting.led.start_s < self.sampling_s:
-            raise ConfigError(f"scenario {self.name!r}: the LED moves during sampling")
 
     def arm_offset(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Commanded gripper-base offset from its start (m) and velocity (m/s), no vibration."""
@@ -300,23 +303,47 @@ def _offset(rng: np.random.Generator) -> tuple[float, float]:
     return (float(rng.uniform(-2.0, 2.0)), float(rng.uniform(-2.0, 2.0)))
 
 
+def arm_settling_s(scene: SceneParams | None = None) -> float:
+    """2 % settling time of the compliant arm after a move: ``4 / (zeta omega_n) = 8 m / kv``.
+
+    The gripper base (arm, fingers and the held box: ``m``) on its servo spring-damper (``kv``)
+    rings at its end-effector mode with an envelope ``exp(-kv t / 2 m)``; four time constants
+    bring it to 2 % of its amplitude, the textbook settling time. With the defaults (1.3 kg,
+    12 N s/m): 0.87 s. The load test judges detections once the arm is "stationed" (paper
+    Sec. V-A), i.e. this long after the lift ends.
+    """
+    scene = SceneParams() if scene is None else scene
+    mass = scene.arm_mass_kg + 2 * scene.finger_mass_kg + scene.box_mass_kg
+    if scene.arm_damping_ns_m <= 0:
+        return math.inf
+    return 8.0 * mass / scene.arm_damping_ns_m
+
+
+def _noise_start(sampling_s: float, noise_in_sampling: bool) -> float:
+    """When vibration and the moving LED start: at 0 (captured by sampling) or after it."""
+    return 0.0 if noise_in_sampling else sampling_s
+
+
 def noise(seed: int = 0, *, duration_s: float = 6.0, sampling_s: float = 1.0,
           vibration_rms_m: float = 2e-4, led: bool = True, flicker: bool = False,
-          grip_percent: float = PAPER_HOLD_PERCENT, marker_shape: str = "square") -> Scenario:
+          grip_percent: float = PAPER_HOLD_PERCENT, marker_shape: str = "square",
+          noise_in_sampling: bool = True) -> Scenario:
     """Static grasp (5 N per contact, lifted 50 cm) under a moving LED and arm vibration.
 
     Paper Sec. V-B "Illumination test procedure": after the pre-experiment procedure the
     other arm's LED moves up, down, right and left, back and forth, 25 cm away. No slip is
-    expected: every slip the detector reports here is false.
+    expected: every slip the detector reports here is false. The vibration and the LED run
+    during sampling too (``noise_in_sampling``, see the module docstring).
     """
     rng = np.random.default_rng(seed)
     t0 = sampling_s
+    n0 = _noise_start(sampling_s, noise_in_sampling)
     return Scenario(
         name="noise", seed=seed, description=noise.__doc__.splitlines()[0],
         duration_s=duration_s, sampling_s=sampling_s, grip_percent=grip_percent,
-        vibration=Vibration(rms_m=vibration_rms_m, start_s=t0),
+        vibration=Vibration(rms_m=vibration_rms_m, start_s=n0),
         start_height_m=0.5, grasp_offset_mm=_offset(rng),
-        lighting=lighting(led, led_start_s=t0 + float(rng.uniform(0.0, 0.3)),
+        lighting=lighting(led, led_start_s=n0 + float(rng.uniform(0.0, 0.3)),
                           led_period_s=float(rng.uniform(3.0, 5.0)), flicker=flicker),
         marker_shape=marker_shape,
         phases=_phases(("sampling", 0.0), ("illumination", t0), end_s=duration_s),
@@ -327,33 +354,45 @@ def load(seed: int = 0, *, duration_s: float = 6.0, sampling_s: float = 1.0,
          weight_kg: float = 0.2, height_range_m: tuple[float, float] = (0.04, 0.08),
          lift_m: float = 0.5, lift_speed_m_s: float = 0.3,
          grip_percent: float = PAPER_HOLD_PERCENT, led: bool = False,
-         vibration_rms_m: float = 0.0, marker_shape: str = "square") -> Scenario:
+         vibration_rms_m: float = 0.0, marker_shape: str = "square",
+         noise_in_sampling: bool = True, settled_drop: bool = True) -> Scenario:
     """Grasp at 5 N per contact, lift 50 cm at constant speed, hold, drop 200 g from 4-8 cm.
 
     Paper Sec. V-A: "The gripper was commanded to hold the box object with a static force of
     5N at each contact point ... lifts the grasped object straight up (50 cm) at a constant
     speed and stationed ... drop the load (200 gm) from a height ranging between 4cm to 8cm".
+    The weight is dropped 0.3-0.7 s after the arm has settled (:func:`arm_settling_s` after the
+    lift ends: "stationed", then the experimenter positions his hand); ``settled_drop=False``
+    drops it 0.6-1.0 s after the lift ends (before issue 14).
     """
     rng = np.random.default_rng(seed)
     lift = Move(sampling_s + 0.2, (0.0, 0.0, lift_m), lift_speed_m_s, 1.5)
     hold_s = lift.end_s
-    drop_s = hold_s + float(rng.uniform(0.6, 1.0))
+    scene = replace(SceneParams(), weight_mass_kg=weight_kg)
+    if settled_drop:
+        drop_s = hold_s + arm_settling_s(scene) + float(rng.uniform(0.3, 0.7))
+    else:
+        drop_s = hold_s + float(rng.uniform(0.6, 1.0))
     height = float(rng.uniform(*height_range_m))
     offset = _offset(rng)
     if drop_s + 0.5 > duration_s:
         raise ConfigError(f"load: duration_s={duration_s} leaves no time after the drop at "
                           f"{drop_s:.2f} s")
-    light = lighting(led, led_start_s=sampling_s + float(rng.uniform(0.0, 0.3)),
+    # "stationed": the arm has settled after the lift; the load test is judged from here on.
+    settled_s = hold_s + arm_settling_s(scene)
+    stationed = (("stationed", settled_s),) if settled_s < drop_s else ()
+    n0 = _noise_start(sampling_s, noise_in_sampling)
+    light = lighting(led, led_start_s=n0 + float(rng.uniform(0.0, 0.3)),
                      led_period_s=float(rng.uniform(3.0, 5.0)))
     return Scenario(
         name="load", seed=seed, description=load.__doc__.splitlines()[0],
         duration_s=duration_s, sampling_s=sampling_s, grip_percent=grip_percent,
         moves=(lift,), drop=WeightDrop(drop_s, height),
-        vibration=Vibration(rms_m=vibration_rms_m, start_s=sampling_s),
+        vibration=Vibration(rms_m=vibration_rms_m, start_s=n0),
         grasp_offset_mm=offset, lighting=light, marker_shape=marker_shape,
-        scene=replace(SceneParams(), weight_mass_kg=weight_kg),
+        scene=scene,
         phases=_phases(("sampling", 0.0), ("grasp", sampling_s), ("lift", lift.start_s),
-                       ("hold", hold_s), ("load", drop_s), end_s=duration_s),
+                       ("hold", hold_s), *stationed, ("load", drop_s), end_s=duration_s),
     )
 
 
@@ -388,15 +427,21 @@ def manipulation(seed: int = 0, *, duration_s: float = 10.0, sampling_s: float =
                  led: bool = False, vibration_rms_m: float = 1e-4, weight_kg: float = 0.2,
                  drop_height_m: float | None = None,
                  paper_grips: tuple[float, float, float] = (43.0, 63.0, 72.0),
-                 marker_shape: str = "square") -> Scenario:
+                 marker_shape: str = "square", noise_in_sampling: bool = True,
+                 lower_overtravel_m: float = 0.0) -> Scenario:
     """The complete task of Sec. VI-B (Fig. 11; Fig. 12 with ``led=True``).
 
     Caging (2 %), a 5 cm lift that slips under caging, lift to 50 cm, a fast 0.45 m move at
-    1 m/s, loading (200 g dropped from 4-8 cm), lowering onto the table (20 mm past contact:
-    the surface pushes the box up between the fingers), release, retreat. The scripted grip
+    1 m/s, loading (200 g dropped from 4-8 cm), lowering to surface contact, release, retreat.
+    Lowering brings the gripper base back to the height it grasped the box at, where the box
+    rests on the table ("lowering and surface contact", Fig. 11): the table takes the weight
+    from the fingers. ``lower_overtravel_m`` lowers further (0.02: this project's protocol
+    before issue 14, when the table pushed the box up between the fingers). The scripted grip
     commands are the paper's controller outputs: 43 % after the caging slip, 63 % during the
     fast move, 72 % after the load (``paper_grips``).
     """
+    if not (math.isfinite(lower_overtravel_m) and 0.0 <= lower_overtravel_m <= 0.05):
+        raise ConfigError(f"lower_overtravel_m must be within 0-0.05 m, got {lower_overtravel_m!r}")
     rng = np.random.default_rng(seed)
     t0 = sampling_s
     cage_lift = Move(t0 + 0.2, (0.0, 0.0, 0.05), 0.2, 2.0)
@@ -404,7 +449,8 @@ def manipulation(seed: int = 0, *, duration_s: float = 10.0, sampling_s: float =
     fast = Move(lift.end_s + 0.4, (0.45, 0.0, 0.0), 1.0, 4.0)
     drop_s = fast.end_s + float(rng.uniform(0.5, 0.8))
     height = drop_height_m if drop_height_m is not None else float(rng.uniform(0.04, 0.08))
-    lower = Move(drop_s + 1.0, (0.0, 0.0, -0.52), 0.5, 2.0)
+    lower = Move(drop_s + 1.0, (0.0, 0.0, -(cage_lift.delta_m[2] + lift.delta_m[2]
+                                           + lower_overtravel_m)), 0.5, 2.0)
     release_s = lower.end_s + 0.4
     retreat = Move(release_s + 0.4, (0.0, 0.0, 0.1), 0.3, 2.0)
     if retreat.end_s > duration_s:
@@ -420,9 +466,10 @@ def manipulation(seed: int = 0, *, duration_s: float = 10.0, sampling_s: float =
         duration_s=duration_s, sampling_s=sampling_s, grip_percent=CAGING_PERCENT,
         grip_schedule=schedule, release_s=release_s,
         moves=(cage_lift, lift, fast, lower, retreat),
-        vibration=Vibration(rms_m=vibration_rms_m, start_s=t0), drop=WeightDrop(drop_s, height),
-        grasp_offset_mm=_offset(rng),
-        lighting=lighting(led, led_start_s=t0 + 0.1, led_period_s=float(rng.uniform(3, 5))),
+        vibration=Vibration(rms_m=vibration_rms_m, start_s=_noise_start(t0, noise_in_sampling)),
+        drop=WeightDrop(drop_s, height), grasp_offset_mm=_offset(rng),
+        lighting=lighting(led, led_start_s=_noise_start(t0, noise_in_sampling) + 0.1,
+                          led_period_s=float(rng.uniform(3, 5))),
         marker_shape=marker_shape, scene=replace(SceneParams(), weight_mass_kg=weight_kg),
         phases=_phases(("sampling", 0.0), ("caging", t0), ("caging-lift", cage_lift.start_s),
                        ("lift", lift.start_s), ("move", fast.start_s), ("load", drop_s),
