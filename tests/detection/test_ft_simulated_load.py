@@ -15,10 +15,16 @@ from evslip.core import EventArray  # noqa: E402
 from evslip.detection.groundtruth import onsets_from_wrench  # noqa: E402
 from evslip.detection.metrics import Tolerance  # noqa: E402
 from evslip.detection.pipeline import detect  # noqa: E402
+from evslip.sim.scenarios import make_scenario  # noqa: E402
 from evslip.sim.simulation import Simulation  # noqa: E402
 
 TOL = Tolerance()
 SAMPLING_S = (0.05, 0.95)  # inside the scenario's motion-free sampling phase (0-1 s)
+
+
+def until_after_drop(seed: int, after_s: float) -> float:
+    """Simulated seconds to run a load trial: its drop (seeded) plus ``after_s``."""
+    return make_scenario("load", seed=seed).drop.time_s + after_s
 
 
 def drop_onset(truth: dict) -> int:
@@ -28,7 +34,7 @@ def drop_onset(truth: dict) -> int:
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_ft_onset_is_the_drop_slip_not_the_lift(seed):
     sim = Simulation("load", seed=seed, vision=False)
-    res = sim.run_open_loop(4.3)  # the drop slip starts by 4.0 s for seeds 1..3
+    res = sim.run_open_loop(until_after_drop(seed, 0.3))
     onset = drop_onset(res.truth)
     force = onsets_from_wrench(res.wrench, (50_000, 950_000))
     assert force.onsets_us.size >= 2, force.onsets_us  # the lift is a load change as well
@@ -39,8 +45,8 @@ def test_ft_onset_is_the_drop_slip_not_the_lift(seed):
 
 
 def test_detect_classifies_a_simulated_load_trial_tp():
-    sim = Simulation("load", seed=3)  # the earliest drop of seeds 1..3 (slip at ~3.80 s)
-    res = sim.run_open_loop(4.0)
+    sim = Simulation("load", seed=3)
+    res = sim.run_open_loop(until_after_drop(3, 0.2))
     onset = drop_onset(res.truth)
     result = detect(EventArray(res.events, res.geometry), approach="feature",
                     sampling=SAMPLING_S, wrench=res.wrench)

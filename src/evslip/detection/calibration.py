@@ -177,3 +177,65 @@ def calibrate(counts: WindowCounts, sbias: float = DEFAULT_SBIAS, floor: float =
     sampler = NoiseSampler()
     sampler.update(counts)
     return sampler.thresholds(sbias=sbias, floor=floor, min_windows=min_windows)
+
+
+# -- is the sampling interval quiet? -------------------------------------------------------------
+#: A count is "far above" a reference when it exceeds ``QUIET_FACTOR * (reference + 1)``. For
+#: Poisson noise the largest of thousands of windows stays within about 2x the 99th percentile
+#: (mean >= 1; within p99 + 3 for sparse noise, mean << 1); 4x leaves room for the
+#: overdispersion of real noise (flicker, a moving light) while a motion burst (tens to hundreds
+#: of events in one window) stands out. The "+ 1" keeps a silent reference meaningful.
+QUIET_FACTOR = 4.0
+#: Fewest windows for a percentile that says something (0.5 ms windows: 50 ms).
+MIN_QUIET_WINDOWS = 100
+
+
+def sampling_warnings(sampling: WindowCounts, rest: WindowCounts | None = None) -> list[str]:
+    """Why the sampling interval looks not quiet: warnings for the user, empty when it does.
+
+    Two checks per count (raw, edge, corner), each against :data:`QUIET_FACTOR`:
+
+    - a **burst inside** the interval: its largest window far above the interval's own 99th
+      percentile (one window of motion sets the threshold, and the detector is blind to
+      anything smaller);
+    - **thresholds far above the rest** of the stream (``rest``, the windows after sampling,
+      offline only): the interval's largest window far above the 90th percentile of the rest
+      (the interval saw more than the noise of the recording: motion, or the light changing).
+
+    Examples
+    --------
+    >>> from evslip.detection.windows import count_windows
+    >>> t = np.arange(0, 200_000, 250, dtype=np.int64)       # 2 events per 0.5 ms window
+    >>> burst = np.full(300, 150_100, dtype=np.int64)          # 300 events at once
+    >>> tt = np.sort(np.concatenate([t, burst]))
+    >>> w = count_windows(tt, None, np.ones(tt.size, np.int8), window_us=500, origin_us=0)
+    >>> sampling_warnings(w)[0][:44]
+    'the sampling interval holds a burst: 302 raw'
+    >>> sampling_warnings(count_windows(t, None, np.ones(t.size, np.int8), window_us=500,
+    ...                                 origin_us=0))
+    []
+    """
+    out: list[str] = []
+    if len(sampling) == 0:
+        return out
+    for c in CHANNELS:
+        x = getattr(sampling, c)
+        peak = int(x.max())
+        if peak == 0:
+            continue
+        if x.size >= MIN_QUIET_WINDOWS:
+            p99 = float(np.percentile(x, 99))
+            if peak > QUIET_FACTOR * (p99 + 1):
+                t = int(sampling.start_us[int(np.argmax(x))])
+                out.append(f"the sampling interval holds a burst: {peak} {c} events in the "
+                           f"window at {t} us, {peak / (p99 + 1):.0f}x (its 99th percentile "
+                           f"{p99:g} + 1); the {c} threshold is set by it (motion during "
+                           "sampling?)")
+        if rest is not None and len(rest) >= MIN_QUIET_WINDOWS:
+            p90 = float(np.percentile(getattr(rest, c), 90))
+            if peak > QUIET_FACTOR * (p90 + 1):
+                out.append(f"the sampled {c} threshold ({peak} events per window) is "
+                           f"{peak / (p90 + 1):.0f}x (the 90th percentile {p90:g} + 1) of the "
+                           "windows after sampling: the sampling interval was not quiet, and "
+                           "slips smaller than it will be missed")
+    return out

@@ -26,6 +26,7 @@ from evslip.detection.calibration import (
     MIN_SAMPLING_WINDOWS,
     Thresholds,
     calibrate,
+    sampling_warnings,
 )
 from evslip.detection.detectors import (
     APPROACHES,
@@ -65,6 +66,9 @@ class DetectionResult:
     trial: TrialOutcome | None = None
     metadata: Mapping[str, Any] = field(default_factory=dict)
     timing_s: Mapping[str, float] = field(default_factory=dict)
+    #: Why the sampling interval looks not quiet (:func:`~evslip.detection.calibration.
+    #: sampling_warnings`); empty when it does.
+    warnings: tuple[str, ...] = ()
 
     @property
     def monitored(self) -> np.ndarray:
@@ -82,7 +86,9 @@ class DetectionResult:
             "origin_us": self.origin_us,
             "sampling": {"start_s": self.sampling_s[0], "end_s": self.sampling_s[1],
                          "start_us": self.sampling_us[0], "end_us": self.sampling_us[1],
-                         "n_windows": int(len(self.windows.within(*self.sampling_us)))},
+                         "n_windows": int(len(self.windows.within(*self.sampling_us))),
+                         "quiet": not self.warnings},
+            "warnings": list(self.warnings),
             "thresholds": self.thresholds.to_json(),
             "n_events": self.n_events,
             "t_start_us": self.t_start_us,
@@ -209,6 +215,8 @@ def detect(events: EventArray | np.ndarray, *, approach: str, detector: str = "h
                            min_windows=min_sampling_windows)
     slip_detector = make_slip_detector(approach, thresholds)
     first = int(np.searchsorted(windows.start_us, s1, side="left"))
+    warnings = tuple(sampling_warnings(windows.within(s0, s1),
+                                       windows.select(slice(first, None))))
     decisions = SlipDecisions.concatenate([
         SlipDecisions.off(windows.select(slice(0, first))),
         slip_detector.update(windows.select(slice(first, None)))])
@@ -226,4 +234,5 @@ def detect(events: EventArray | np.ndarray, *, approach: str, detector: str = "h
         else None, window_us=window_us, step_us=step_us, origin_us=t0, sampling_us=(s0, s1),
         sampling_s=(start_s, end_s), thresholds=thresholds, windows=windows, decisions=decisions,
         episodes=episodes, n_events=len(events), t_start_us=t0, t_end_us=t_last, labels=labels,
-        force=force, trial=trial, metadata=dict(events.metadata), timing_s=timing)
+        force=force, trial=trial, metadata=dict(events.metadata), timing_s=timing,
+        warnings=warnings)

@@ -36,6 +36,10 @@ Faults (each is recorded in :attr:`Pipeline.faults` and the run log's ``faults``
     following window until it goes through or a higher force replaces it.
     *controller error* (a :class:`~evslip.errors.ControlError` or any exception of the
     controller): no command, the force is held (``controller`` fault).
+    *sampling not quiet*: when a sampling stage ends, its windows are checked for a burst
+    (:func:`evslip.detection.calibration.sampling_warnings`: one window far above the stage's
+    99th percentile sets the threshold); each finding is a ``sampling`` fault, kept in
+    :attr:`Pipeline.sampling_warnings` too. The thresholds are used all the same.
     *Ctrl-C*: see :func:`evslip.runtime.runner.run`; :meth:`close` flushes the run log.
 
 Force invariant
@@ -56,7 +60,12 @@ import numpy as np
 
 from evslip.core import EVENT_DTYPE, SensorGeometry
 from evslip.detection import _kernels as DK
-from evslip.detection.calibration import MIN_SAMPLING_WINDOWS, NoiseSampler, Thresholds
+from evslip.detection.calibration import (
+    MIN_SAMPLING_WINDOWS,
+    NoiseSampler,
+    Thresholds,
+    sampling_warnings,
+)
 from evslip.detection.detectors import NEEDS_FEATURES, check_labels_fit
 from evslip.detection.episodes import Episode
 from evslip.detection.fused import COUNT, JUDGE, SAMPLE, FusedWindowDetector
@@ -326,6 +335,10 @@ class Pipeline:
         self.episodes: list[Episode] = []
         self.commands: list[GripCommand] = []
         self.faults: list[Fault] = []
+        #: Warnings of the last sampling stage's quietness check (see the module docstring).
+        self.sampling_warnings: list[str] = []
+        self._sampling_blocks: list[np.ndarray] = []
+        self._sampling_kept = 0
         self.n_windows = 0
         self.n_events = 0
         self.dropped_backwards = 0
@@ -661,6 +674,7 @@ class Pipeline:
             if self.thresholds is None:
                 raise
             self._fault(t_us, "calibration", f"{exc}; keeping the previous thresholds")
+            self._sampling_blocks, self._sampling_kept = [], 0
             return
         self.thresholds = th
         self.counter.set_thresholds(th)
@@ -741,6 +755,10 @@ class Pipeline:
             bound = self._bound if self._bound > ws else ws + 1
         b0 = fd.col
         n = b0 - a0
+        if n and (changes or self.machine.stage is Stage.SAMPLING):
+            self._keep_sampling(a0, b0)
+        if thresholds:
+            self._check_sampling(thresholds[-1])
         if final:
             end_t = (int(self._out[DK.O_START, b0 - 1]) + w if n else
                      max(self._t_max or 0, self._horizon or 0))
@@ -769,6 +787,32 @@ class Pipeline:
                 self.log.append("commands", (c.t_us, c.window_start_us, c.force_pct,
                                              c.proposed_pct, c.status, c.attempts, c.latency_us))
         return result
+
+    #: Sampling windows kept for the quietness check (2**20: about 9 min of 0.5 ms windows).
+    MAX_SAMPLING_KEPT = 1 << 20
+
+    def _keep_sampling(self, a: int, b: int) -> None:
+        """Keep the counts of the sampling-stage windows among ``a:b`` of the block."""
+        tags = self._out[DK.O_TAG, a:b]
+        sel = tags == int(Stage.SAMPLING)
+        if sel.any() and self._sampling_kept < self.MAX_SAMPLING_KEPT:
+            block = self._out[DK.O_START:DK.O_CORNER + 1, a:b][:, sel].copy()
+            self._sampling_blocks.append(block)
+            self._sampling_kept += block.shape[1]
+
+    def _check_sampling(self, th: Thresholds) -> None:
+        """The sampling stage just ended with ``th``: was it quiet? (faults, warnings)"""
+        blocks, self._sampling_blocks, self._sampling_kept = self._sampling_blocks, [], 0
+        if not blocks:
+            return
+        rows = np.concatenate(blocks, axis=1)
+        zeros = np.zeros(rows.shape[1], dtype=rows.dtype)
+        counts = WindowCounts(rows[0], rows[1], rows[2], rows[3], zeros, zeros,
+                              self.task.window_us)
+        self.sampling_warnings = sampling_warnings(counts)
+        t_end = int(rows[0, -1]) + self.task.window_us
+        for message in self.sampling_warnings:
+            self._fault(t_end, "sampling", message)
 
     def _account(self, a: int, b: int, proc_us: float, done_ns: int) -> None:
         """Processing time and latency of windows ``a:b`` of the block, to the recorder."""
