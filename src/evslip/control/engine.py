@@ -291,6 +291,19 @@ class FuzzyController:
             raise self._bad(vals)
         return r
 
+    def clipped(self, *values: float, **named: float) -> tuple[str, ...]:
+        """Names of the inputs that lie outside their universe, so that :meth:`decide` sees
+        them clipped to its bounds (eq. 9): an edge count of 500 on a 0-100 universe decides
+        as 100. Empty when every input is inside.
+
+        >>> from evslip.control import make_paper_controller
+        >>> make_paper_controller().clipped(500, 10)
+        ('edge',)
+        """
+        vals = self._values(values, named)
+        return tuple(var.name for var, v in zip(self.spec.inputs, vals, strict=True)
+                     if v < var.low or v > var.high)
+
     def decide_batch(self, values) -> np.ndarray:
         """Decisions for many input rows at once: ``values`` of shape ``(n, n_inputs)``;
         NaN in the result where no rule fires.
