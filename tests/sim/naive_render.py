@@ -1,7 +1,8 @@
 """Plain twins of ``evslip.sim._render_kernels`` (used only by tests).
 
 Coverage: clip the polygon against each pixel square (Sutherland-Hodgman) and take the
-shoelace area. Illumination: the point-source formula in float64 NumPy.
+shoelace area; a texture is the sum of its texels, each a square polygon. Illumination: the
+point-source formula in float64 NumPy.
 """
 
 from __future__ import annotations
@@ -59,6 +60,31 @@ def render_polygon(shape, poly, face, marker):
     for y in range(max(0, math.floor(min(vs))), min(height, math.ceil(max(vs)))):
         for x in range(max(0, math.floor(min(us))), min(width, math.ceil(max(us)))):
             img[y, x] = face + (marker - face) * polygon_pixel_area(poly, x, y)
+    return img
+
+
+def render_texture(shape, texture, cu, cv, theta, texel_px, face):
+    """Reflectance image of a rotated texture (texel ``(r, c)`` a square polygon of side
+    ``texel_px``, the texture's centre at ``(cu, cv)``) on the face: each pixel is the face
+    plus, for every texel, ``(texel - face)`` times the texel's area inside the pixel."""
+    rows, cols = texture.shape
+    c, s = math.cos(theta), math.sin(theta)
+
+    def to_image(a, b):
+        lu, lv = (a - cols / 2) * texel_px, (b - rows / 2) * texel_px
+        return (cu + c * lu - s * lv, cv + s * lu + c * lv)
+
+    height, width = shape
+    img = np.full(shape, face, dtype=np.float64)
+    for r in range(rows):
+        for k in range(cols):
+            poly = [to_image(k, r), to_image(k + 1, r), to_image(k + 1, r + 1),
+                    to_image(k, r + 1)]
+            us = [q[0] for q in poly]
+            vs = [q[1] for q in poly]
+            for y in range(max(0, math.floor(min(vs))), min(height, math.ceil(max(vs)))):
+                for x in range(max(0, math.floor(min(us))), min(width, math.ceil(max(us)))):
+                    img[y, x] += (texture[r, k] - face) * polygon_pixel_area(poly, x, y)
     return img
 
 

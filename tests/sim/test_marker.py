@@ -61,6 +61,37 @@ def test_kernel_matches_naive_clipping(shape):
     np.testing.assert_allclose(img, ref, atol=2e-6)
 
 
+@pytest.mark.parametrize("texture", [None, "random"])
+def test_texture_kernel_matches_naive_clipping(texture):
+    cam = PinholeCamera(geometry=SensorGeometry(40, 30), distance_mm=120.0)
+    tex = None if texture is None else np.random.default_rng(3).uniform(0, 1, (5, 7))
+    r = MarkerRenderer(cam, "texture", size_mm=10.0, texture=tex)
+    x, y, th = 0.4, -0.3, 0.37
+    img = r.render(x, y, th)
+    cu, cv = cam.project(x, y)
+    texel = r.size_mm / r.texture.shape[1] / cam.mm_per_pixel
+    ref = naive_render.render_texture(cam.geometry.shape, r.texture, cu, cv, th, texel,
+                                      r.face_reflectance)
+    np.testing.assert_allclose(img, ref, atol=2e-6)
+
+
+@pytest.mark.parametrize("shape", ["square", "triangle", "texture"])
+def test_brightness_changes_continuously_with_sub_pixel_shifts(shape):
+    """Exact coverage: a shift of h px changes the image by h times its derivative, down to
+    1e-5 px (float32 resolution), so a slow drift is rendered as a slow change."""
+    r = MarkerRenderer(CAM, shape, size_mm=10.0)
+    x, y, th = 0.31, -0.17, 0.23
+    base = r.render(x, y, th).astype(np.float64)
+    h0 = 1e-2
+    slope = (r.render(x + h0 * CAM.mm_per_pixel, y, th) - base) / h0
+    assert np.abs(slope).sum() > 50  # the edges move
+    for h in (1e-3, 1e-4, 1e-5):
+        diff = r.render(x + h * CAM.mm_per_pixel, y, th) - base
+        # L1 over the image: linear in h up to the curvature (h / h0) and float32 rounding
+        err = np.abs(diff - h * slope).sum() / (h * np.abs(slope).sum())
+        assert err < 0.05, (shape, h, err)
+
+
 def test_incremental_render_equals_fresh_render_and_reports_dirty_box():
     r = MarkerRenderer(CAM, "square", size_mm=8.0)
     buf = np.empty(CAM.geometry.shape, dtype=np.float32)

@@ -43,6 +43,54 @@ def _antiderivative(c: float, u: float) -> float:
 
 
 @njit(cache=True)
+def accumulate_edge(acc, ua, va, ub, vb, weight):
+    """Add ``weight`` times the signed coverage deltas of the edge ``a -> b`` into ``acc``.
+
+    The edge adds, in every row strip it crosses, ``weight * direction`` times the area of
+    each pixel lying right of it (``direction`` +1 going down, -1 going up), as deltas along
+    the row; coordinates are local to ``acc`` (``acc[0, 0]`` is pixel (0, 0)). A closed
+    polygon's edges sum to its coverage (sign by orientation), with weights to any linear
+    combination of polygons.
+    """
+    rows = acc.shape[0]
+    cols = acc.shape[1]
+    if va == vb:
+        return
+    if va < vb:
+        direction = weight
+        pu0, pv0, pu1, pv1 = ua, va, ub, vb
+    else:
+        direction = -weight
+        pu0, pv0, pu1, pv1 = ub, vb, ua, va
+    dudv = (pu1 - pu0) / (pv1 - pv0)
+    r_first = max(int(math.floor(pv0)), 0)
+    r_last = min(int(math.ceil(pv1)) - 1, rows - 1)
+    for r in range(r_first, r_last + 1):
+        top = max(float(r), pv0)
+        bottom = min(float(r + 1), pv1)
+        dy = bottom - top
+        if dy <= 0.0:
+            continue
+        ut = pu0 + (top - pv0) * dudv
+        ub_ = pu0 + (bottom - pv0) * dudv
+        u_lo = min(ut, ub_)
+        u_hi = max(ut, ub_)
+        d = direction * dy
+        c_lo = int(math.floor(u_lo))
+        c_hi = int(math.floor(u_hi))
+        if c_lo < 0:
+            c_lo = 0
+        if c_hi > cols - 2:
+            c_hi = cols - 2
+        prev = 0.0
+        for c in range(c_lo, c_hi + 1):
+            g = d * _area_right(float(c), u_lo, u_hi)
+            acc[r, c] += g - prev
+            prev = g
+        acc[r, c_hi + 1] += d - prev
+
+
+@njit(cache=True)
 def accumulate_polygon(acc, us, vs, u0, v0):
     """Add the signed coverage deltas of the closed polygon ``(us, vs)`` into ``acc``.
 
@@ -56,48 +104,10 @@ def accumulate_polygon(acc, us, vs, u0, v0):
     u0, v0 : int
         Image coordinates of ``acc[0, 0]``.
     """
-    rows = acc.shape[0]
-    cols = acc.shape[1]
     n = us.shape[0]
     for k in range(n):
-        ua = us[k] - u0
-        va = vs[k] - v0
-        ub = us[(k + 1) % n] - u0
-        vb = vs[(k + 1) % n] - v0
-        if va == vb:
-            continue
-        if va < vb:
-            direction = 1.0
-            pu0, pv0, pu1, pv1 = ua, va, ub, vb
-        else:
-            direction = -1.0
-            pu0, pv0, pu1, pv1 = ub, vb, ua, va
-        dudv = (pu1 - pu0) / (pv1 - pv0)
-        r_first = max(int(math.floor(pv0)), 0)
-        r_last = min(int(math.ceil(pv1)) - 1, rows - 1)
-        for r in range(r_first, r_last + 1):
-            top = max(float(r), pv0)
-            bottom = min(float(r + 1), pv1)
-            dy = bottom - top
-            if dy <= 0.0:
-                continue
-            ut = pu0 + (top - pv0) * dudv
-            ub_ = pu0 + (bottom - pv0) * dudv
-            u_lo = min(ut, ub_)
-            u_hi = max(ut, ub_)
-            d = direction * dy
-            c_lo = int(math.floor(u_lo))
-            c_hi = int(math.floor(u_hi))
-            if c_lo < 0:
-                c_lo = 0
-            if c_hi > cols - 2:
-                c_hi = cols - 2
-            prev = 0.0
-            for c in range(c_lo, c_hi + 1):
-                g = d * _area_right(float(c), u_lo, u_hi)
-                acc[r, c] += g - prev
-                prev = g
-            acc[r, c_hi + 1] += d - prev
+        accumulate_edge(acc, us[k] - u0, vs[k] - v0, us[(k + 1) % n] - u0,
+                        vs[(k + 1) % n] - v0, 1.0)
 
 
 @njit(cache=True)
@@ -159,35 +169,99 @@ def draw_polygon(out, verts, x_mm, y_mm, cos_t, sin_t, cx, cy, inv_mm_per_px, fa
 
 
 @njit(cache=True)
-def render_texture(out, texture, y0, y1, x0, x1, cu, cv, cos_t, sin_t, texel_px_u,
-                   texel_px_v, face, supersample):
-    """Supersampled nearest-texel rendering of a rotated texture into ``out[y0:y1, x0:x1]``.
+def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, face):
+    """Exact area-weighted rendering of a rotated texture of square texels into ``out``.
 
     ``texture`` (rows, cols) holds reflectances; its centre sits at image point ``(cu, cv)``,
-    its columns run along the rotated u axis. ``texel_px_*`` is the size of one texel in image
-    pixels. Samples falling outside the texture see the face reflectance.
+    its columns run along the rotated u axis; ``texel_px_*`` is a texel's size in image
+    pixels; outside the texture the face shows. Each pixel gets ``face + sum over texels of
+    (texel - face) * (area of the texel inside the pixel)``, accumulated as weighted edges: a
+    grid line between two texels carries the difference of their weights, so equal
+    neighbours cost nothing. Returns the drawn box ``(y0, y1, x0, x1)``, clipped to ``out``.
     """
     trows, tcols = texture.shape
-    inv_n = 1.0 / (supersample * supersample)
-    half_w = 0.5 * tcols * texel_px_u
-    half_h = 0.5 * trows * texel_px_v
+    height, width = out.shape
+    hw = 0.5 * tcols
+    hh = 0.5 * trows
+    # texel grid point (a, b) -> image: p = centre + R(theta) ((a - hw) su, (b - hh) sv)
+    au = cos_t * texel_px_u
+    av = sin_t * texel_px_u
+    bu = -sin_t * texel_px_v
+    bv = cos_t * texel_px_v
+    ou = cu - hw * au - hh * bu
+    ov = cv - hw * av - hh * bv
+    umin = math.inf
+    umax = -math.inf
+    vmin = math.inf
+    vmax = -math.inf
+    for corner in range(4):
+        a = float(tcols) if corner == 1 or corner == 2 else 0.0
+        b = float(trows) if corner >= 2 else 0.0
+        u = ou + a * au + b * bu
+        v = ov + a * av + b * bv
+        umin = min(umin, u)
+        umax = max(umax, u)
+        vmin = min(vmin, v)
+        vmax = max(vmax, v)
+    iu0 = int(math.floor(umin))
+    iu1 = int(math.ceil(umax))
+    iv0 = int(math.floor(vmin))
+    iv1 = int(math.ceil(vmax))
+    if iv1 <= 0 or iv0 >= height or iu1 < 0 or iu0 >= width:
+        return 0, 0, 0, 0
+    rv0 = max(iv0, 0)
+    rv1 = min(iv1, height)
+    acc = np.zeros((rv1 - rv0, iu1 - iu0 + 2))
+    # local coordinates of acc: subtract (iu0, rv0)
+    ou -= iu0
+    ov -= rv0
+    # a texel (c, r), traversed (c, r) (c+1, r) (c+1, r+1) (c, r+1), has coverage -1 in the
+    # accumulation convention (rotation and scaling keep the orientation): weights carry -1
+    for r in range(trows):
+        for k in range(tcols + 1):
+            # vertical grid line k, from (k, r) to (k, r + 1): right edge of texel k - 1,
+            # left edge (reversed) of texel k
+            w = 0.0
+            if k > 0:
+                w += texture[r, k - 1] - face
+            if k < tcols:
+                w -= texture[r, k] - face
+            if w != 0.0:
+                accumulate_edge(acc, ou + k * au + r * bu, ov + k * av + r * bv,
+                                ou + k * au + (r + 1) * bu, ov + k * av + (r + 1) * bv, -w)
+    for k in range(trows + 1):
+        for c in range(tcols):
+            # horizontal grid line k, from (c, k) to (c + 1, k): top edge of texel row k,
+            # bottom edge (reversed) of row k - 1
+            w = 0.0
+            if k < trows:
+                w += texture[k, c] - face
+            if k > 0:
+                w -= texture[k - 1, c] - face
+            if w != 0.0:
+                accumulate_edge(acc, ou + c * au + k * bu, ov + c * av + k * bv,
+                                ou + (c + 1) * au + k * bu, ov + (c + 1) * av + k * bv, -w)
+    lo = face
+    hi = face
+    for r in range(trows):
+        for c in range(tcols):
+            lo = min(lo, texture[r, c])
+            hi = max(hi, texture[r, c])
+    y0 = rv0
+    y1 = rv1
+    x0 = max(iu0, 0)
+    x1 = min(iu0 + acc.shape[1], width)
+    k0 = x0 - iu0
+    k1 = x1 - iu0
     for y in range(y0, y1):
-        for x in range(x0, x1):
-            acc = 0.0
-            for j in range(supersample):
-                pv = y + (j + 0.5) / supersample - cv
-                for i in range(supersample):
-                    pu = x + (i + 0.5) / supersample - cu
-                    # rotate the sample into the texture frame (inverse rotation)
-                    lu = cos_t * pu + sin_t * pv
-                    lv = -sin_t * pu + cos_t * pv
-                    tu = (lu + half_w) / texel_px_u
-                    tv = (lv + half_h) / texel_px_v
-                    if tu >= 0.0 and tv >= 0.0 and tu < tcols and tv < trows:
-                        acc += texture[int(tv), int(tu)]
-                    else:
-                        acc += face
-            out[y, x] = np.float32(acc * inv_n)
+        row = y - rv0
+        s = 0.0
+        for k in range(k0):
+            s += acc[row, k]
+        for k in range(k0, k1):
+            s += acc[row, k]
+            out[y, iu0 + k] = np.float32(min(max(face + s, lo), hi))
+    return y0, y1, x0, x1
 
 
 @njit(cache=True, fastmath=True)

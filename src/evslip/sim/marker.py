@@ -2,9 +2,12 @@
 
 The box face is light (``face_reflectance``) with a dark marker (``marker_reflectance``): the
 paper's box has a primitive shape carved on each side. Polygons (square, rectangle, triangle,
-and the circle as an equal-area 256-gon) are rendered with *exact* area coverage per pixel,
-so there is no aliasing and the image centroid of the marker equals its projected pose up to
-rounding. Textures are rendered by ``supersample x supersample`` point sampling per pixel.
+and the circle as an equal-area 256-gon) and textures (a grid of square texels, each a small
+polygon) are rendered with *exact* area coverage per pixel, so there is no aliasing, the
+image centroid of the marker equals its projected pose up to rounding, and a pixel's
+brightness is a continuous function of the pose: a sub-pixel shift changes it by the area
+swept over the pixel, however small (what lets the simulator render slow drifts as slow
+brightness changes, ``docs/sim.md``, "Rendering schedule").
 
 Only the bounding box that changes is redrawn: when ``render`` is given the array it filled
 last time (``out=``), it restores the face in the previous bounding box and draws the new
@@ -75,7 +78,9 @@ class MarkerRenderer:
     size_mm:
         Side (square, triangle), long side (rectangle), diameter (circle) or texture width.
     supersample:
-        Samples per pixel side for textures (polygons are exact and ignore it).
+        Unused (kept for compatibility): textures used to be point-sampled
+        ``supersample^2`` times per pixel, which made their brightness jump when a sample
+        crossed a texel edge; they are now rendered with exact area coverage too.
     face_reflectance, marker_reflectance:
         Reflectances in [0, 1] of the face (white card: 0.9) and the marker (black: 0.05).
     aspect:
@@ -213,21 +218,11 @@ class MarkerRenderer:
             return tuple(int(b) for b in rk.draw_polygon(
                 out, self._vertices, x_mm, y_mm, math.cos(theta), math.sin(theta), self._cx,
                 self._cy, self._inv_mmpp, self.face_reflectance, self.marker_reflectance))
-        height, width = out.shape
-        outline = self.outline_px(x_mm, y_mm, theta)
-        umin = math.floor(outline[:, 0].min())
-        umax = math.ceil(outline[:, 0].max())
-        vmin = math.floor(outline[:, 1].min())
-        vmax = math.ceil(outline[:, 1].max())
-        y0, y1 = max(vmin, 0), min(vmax, height)
-        x0, x1 = max(umin, 0), min(umax + 1, width)
-        if y1 <= y0 or x1 <= x0:
-            return (0, 0, 0, 0)
         cu, cv = self.camera.project(x_mm, y_mm)
         texel = self.size_mm / self.texture.shape[1] / self.camera.mm_per_pixel
-        rk.render_texture(out, self.texture, y0, y1, x0, x1, cu, cv, math.cos(theta),
-                          math.sin(theta), texel, texel, self.face_reflectance, self.supersample)
-        return (y0, y1, x0, x1)
+        return tuple(int(b) for b in rk.draw_texture(
+            out, self.texture, cu, cv, math.cos(theta), math.sin(theta), texel, texel,
+            self.face_reflectance))
 
 
 def _union(a, b):

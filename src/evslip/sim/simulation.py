@@ -11,11 +11,10 @@ Each physics step (0.5 ms) the simulator
    the gripper's actual force (:mod:`evslip.sim.gripper`, lag and rate limit) and steps MuJoCo;
 2. records a ground-truth row (:mod:`evslip.sim.truth`) and, at the sensor's rate, an F/T
    reading (:mod:`evslip.sim.ft`);
-3. looks at the marker's pose relative to the camera finger. If it moved by more than
-   ``render_eps_px`` since the last rendered frame, the marker is rendered at sub-step times
-   (poses interpolated linearly between the physics steps, at least every
-   ``render_period_us`` and at most ``max_px_per_frame`` of motion apart) and each frame,
-   times the illumination, goes to the DVS pixel model. Otherwise the last reflectance image is
+3. looks at the marker's pose relative to the camera finger. If it changed at all, the
+   marker is rendered at sub-step times (poses interpolated linearly between the physics
+   steps; schedule: :mod:`evslip.sim.vision`) and each frame, times the illumination, goes
+   to the DVS pixel model. If it is exactly unchanged the last reflectance image is
    reused: it is re-lit only if the illumination changes, and the pixel model still sees one
    frame per physics step so that its noise keeps running. A moving LED's field is computed
    at key frames (every ``light_period_us`` and at the corners of its path) and interpolated
@@ -96,8 +95,11 @@ class Simulation:
         Render and run the DVS (False: physics, F/T and truth only, much faster).
     camera:
         ``evslip.sim.camera.PinholeCamera`` (default: its defaults).
-    render_period_us, max_px_per_frame, render_eps_px:
-        Render scheduling (see the module docstring).
+    render_period_us, max_px_per_frame:
+        Render scheduling (see :mod:`evslip.sim.vision`).
+    render_eps_px:
+        Deprecated and ignored (a ``DeprecationWarning`` if given): every pose change is
+        rendered, so no accumulated motion can be released as a burst of events.
     thresholds:
         Slip ground-truth thresholds (default :class:`~evslip.sim.truth.SlipThresholds()`).
     ft:
@@ -110,7 +112,7 @@ class Simulation:
     def __init__(self, scenario: Scenario | str, *, seed: int = 0, noise="davis240c",
                  scripted_grip: bool = True, vision: bool = True, camera=None,
                  render_period_us: int = 100, max_px_per_frame: float = 0.25,
-                 render_eps_px: float = 0.05, thresholds: SlipThresholds | None = None,
+                 render_eps_px: float | None = None, thresholds: SlipThresholds | None = None,
                  ft: FTParams | None = None, light_period_us: int = 2000) -> None:
         if isinstance(scenario, str):
             scenario = make_scenario(scenario, seed=seed)
@@ -118,9 +120,14 @@ class Simulation:
             raise ConfigError(f"scenario must be a Scenario or a name, got {type(scenario).__name__}")
         if int(light_period_us) < 0:
             raise ConfigError("light_period_us must be >= 0")
-        if int(render_period_us) < 1 or not (max_px_per_frame > 0) or not (render_eps_px >= 0):
-            raise ConfigError("render_period_us >= 1, max_px_per_frame > 0 and "
-                              "render_eps_px >= 0 are required")
+        if int(render_period_us) < 1 or not (max_px_per_frame > 0):
+            raise ConfigError("render_period_us >= 1 and max_px_per_frame > 0 are required")
+        if render_eps_px is not None:
+            import warnings
+
+            warnings.warn("Simulation(render_eps_px=...) is deprecated and ignored: every "
+                          "pose change is rendered (docs/sim.md, Rendering schedule)",
+                          DeprecationWarning, stacklevel=2)
         self.scenario = scenario
         self.seed = int(seed)
         seeds = np.random.SeedSequence([self.seed, scenario.seed]).generate_state(4)
@@ -154,7 +161,6 @@ class Simulation:
             self.vision = VisionPipeline(scenario, camera=camera, noise=noise,
                                          seed=int(seeds[2]), render_period_us=render_period_us,
                                          max_px_per_frame=max_px_per_frame,
-                                         render_eps_px=render_eps_px,
                                          light_period_us=light_period_us)
         self._pose = self._marker_pose()
         self._record(0)

@@ -1,7 +1,22 @@
 """The camera side of the simulator: marker renderer, illumination and DVS pixels over time.
 
 :class:`VisionPipeline` turns the marker's pose relative to the camera finger, sampled at the
-physics steps, into DVS events (scheduling: :mod:`evslip.sim.simulation`'s docstring).
+physics steps, into DVS events.
+
+Rendering schedule (``docs/sim.md``, "Rendering schedule"): every physics step whose end pose
+differs from the rendered one is rendered, however small the change; nothing accumulates
+below a threshold. The renderer's exact area coverage makes a pixel's brightness a
+continuous, piecewise-smooth function of the pose, so a slow drift reaches the pixels as a
+slow brightness change and the pixel model answers with a slow event rate, not with a burst
+when an accumulated error is released. Inside a step the pose is interpolated linearly over
+``n`` frames: consecutive frames at most ``max_px_per_frame`` of motion apart, and, down to
+``render_period_us`` between frames, close enough that motion times duration per frame stays
+within :attr:`VisionPipeline.FRAME_PX_US` (the pixel model interpolates ``ln L`` linearly
+between frames; against a moving edge that misplaces a crossing by at most ``d dt |f''/f'| /
+8``, about 2.1 us per px us here). A pose exactly unchanged costs one call of the pixel model
+with an empty dirty box (its noise keeps running); a changed pose redraws, relights and passes
+to the pixel model only the renderer's dirty box (the union of the marker's old and new
+bounding boxes), unless the light itself changes.
 """
 
 from __future__ import annotations
@@ -19,14 +34,20 @@ class VisionPipeline:
 
     Built on :class:`evslip.sim.marker.MarkerRenderer`, :class:`evslip.sim.illumination.
     Illumination` and :class:`evslip.sim.dvs.DvsPixelModel`; see the module docstring for
-    the scheduling.
+    the scheduling. ``render_period_us`` is the shortest frame interval of the
+    timestamp-accuracy rule, ``max_px_per_frame`` the most motion between two frames.
     """
 
     MAX_SUBFRAMES = 50
+    #: Motion (px) times duration (us) allowed per frame: with ``|f''/f'| <= 17 / px`` (face
+    #: 0.9, marker 0.05) the pixel model's linear interpolation of ``ln L`` misplaces an edge
+    #: crossing by at most ``17 * 5 / 8`` = 10.6 us, the bound of the moving-edge test in
+    #: ``tests/sim/test_dvs.py`` (500 px/s at 10 kHz: 0.05 px x 100 us).
+    FRAME_PX_US = 5.0
 
     def __init__(self, scenario: Scenario, *, camera=None, noise="davis240c", seed: int = 0,
                  render_period_us: int = 100, max_px_per_frame: float = 0.25,
-                 render_eps_px: float = 0.05, light_period_us: int = 2000) -> None:
+                 light_period_us: int = 2000) -> None:
         from evslip.sim.camera import PinholeCamera
         from evslip.sim.dvs import DvsPixelModel
         from evslip.sim.illumination import Illumination
@@ -40,7 +61,6 @@ class VisionPipeline:
         self.dvs = DvsPixelModel(noise, self.geometry, seed)
         self.render_period_us = int(render_period_us)
         self.max_px_per_frame = float(max_px_per_frame)
-        self.render_eps_px = float(render_eps_px)
         self._px_per_mm = 1.0 / self.camera.mm_per_pixel
         # Rotation moves the marker's outline by up to its circumradius times the angle.
         self._radius_px = 0.75 * scenario.marker_size_mm * self._px_per_mm
@@ -118,6 +138,7 @@ class VisionPipeline:
         il.led_at(tb * 1e-6, keys[3])
 
     def start(self, pose: tuple[float, float, float], t_us: int) -> None:
+        pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         self.renderer.render(*pose, out=self._refl)
         self._rendered_pose = pose
         self._preview_reflectance = self._refl.copy()
@@ -129,25 +150,40 @@ class VisionPipeline:
         self.dvs.process(self._lum, t_us)
         self.frames_processed += 1
 
+    def frames_per_step(self, d_px: float, dt_us: int) -> int:
+        """Frames rendered for a step of ``dt_us`` in which the marker moves ``d_px``."""
+        if d_px <= 0.0:
+            return 1
+        n = math.ceil(d_px / self.max_px_per_frame)
+        n_fine = min(math.ceil(dt_us / self.render_period_us),
+                     math.ceil(math.sqrt(d_px * dt_us / self.FRAME_PX_US)))
+        return max(1, min(max(n, n_fine), self.MAX_SUBFRAMES, dt_us))
+
     def step(self, t0: int, pose0, t1: int, pose1) -> np.ndarray:
-        """Frames for the physics step ``(t0, t1]``; returns the events they produced."""
-        if self._distance_px(pose1, self._rendered_pose) < self.render_eps_px:
+        """Frames for the physics step ``(t0, t1]``; returns the events they produced.
+
+        ``pose0`` is the pose at ``t0`` (the one the last step ended at), ``pose1`` at ``t1``.
+        """
+        pose1 = (float(pose1[0]), float(pose1[1]), float(pose1[2]))
+        if pose1 == self._rendered_pose and pose0 == pose1:
+            # exactly static: no render; relit only if the light changes
             lum, dirty = self._lit(t1, None)
             self.frames_processed += 1
             return self.dvs.process(lum, t1, dirty=dirty)
-        d_step = self._distance_px(pose0, pose1)
-        n = max(1, math.ceil(d_step / self.max_px_per_frame))
-        if d_step >= self.render_eps_px:
-            n = max(n, math.ceil((t1 - t0) / self.render_period_us))
-        n = min(n, self.MAX_SUBFRAMES, t1 - t0)
+        n = self.frames_per_step(self._distance_px(pose0, pose1), t1 - t0)
         out = []
         for j in range(1, n + 1):
             f = j / n
-            t = t1 if j == n else t0 + round(f * (t1 - t0))
-            pose = (pose0[0] + f * (pose1[0] - pose0[0]), pose0[1] + f * (pose1[1] - pose0[1]),
-                    pose0[2] + f * (pose1[2] - pose0[2]))
+            if j == n:
+                t, pose = t1, pose1
+            else:
+                t = t0 + round(f * (t1 - t0))
+                pose = (pose0[0] + f * (pose1[0] - pose0[0]),
+                        pose0[1] + f * (pose1[1] - pose0[1]),
+                        pose0[2] + f * (pose1[2] - pose0[2]))
             self.renderer.render(*pose, out=self._refl)
-            self.frames_rendered += 1
+            if self.renderer.dirty_bbox is not None:
+                self.frames_rendered += 1
             lum, dirty = self._lit(t, self.renderer.dirty_bbox)
             read_due = False
             if dirty is None and j < n and self._led_keys is not None:
