@@ -67,3 +67,36 @@ def test_bad_aedat4(tmp_path):
     write_aedat4(f, [ev], 346, 260)
     with pytest.raises(ConfigError, match="stream_id=3"):
         open_events(f, stream_id=3)
+
+
+def test_event_bytes_the_decoder_does_not_check(tmp_path):
+    """Was: an ``on`` byte of 2 read as ON, a negative int16 x as 65533 (the bag reader and
+    every other reader refuse such values)."""
+    ev = _events(3)
+    f = tmp_path / "rec.aedat4"
+    write_aedat4(f, [ev], 346, 260)
+    data = f.read_bytes()
+    first = len(data) - 3 * 16  # the 16-byte events end the file
+    for field_at, value, match in ((12, b"\x02", "event 1 has on=2"),
+                                   (8, (-3).to_bytes(2, "little", signed=True), "event 1 has x=-3"),
+                                   (10, (-1).to_bytes(2, "little", signed=True), "event 1 has y=-1")):
+        bad = bytearray(data)
+        at = first + 16 + field_at
+        bad[at:at + len(value)] = value
+        f.write_bytes(bytes(bad))
+        with pytest.raises(EventFormatError, match=match) as info:
+            read_events(f)
+        assert info.value.offset == at
+
+
+def test_sizes_and_coordinates_at_the_format_limits(tmp_path):
+    ev = make_events([1, 2], [32767, 0], [0, 32767], [1, 0])  # int16 in the file
+    f = tmp_path / "rec.aedat4"
+    write_aedat4(f, [ev], 65535, 65535)  # sizeX, sizeY: uint16
+    ea = read_events(f)
+    assert ea.geometry.width == 65535
+    np.testing.assert_array_equal(ea.events, ev)
+    for w in (65536, 0):
+        write_aedat4(f, [ev], w, 65535)
+        with pytest.raises(EventFormatError, match="no valid sizeX/sizeY"):
+            read_events(f)

@@ -124,3 +124,175 @@ def test_bad_hdf5(tmp_path):
         pass
     with pytest.raises(EventFormatError, match="no event datasets"):
         open_events(f)
+
+
+# ---------------------------------------------------------------- dtypes and values (issue 15)
+def _h5(path, layout="evslip", width=240, height=180, **columns):
+    """Three events in the evslip layout, a foreign one (/t, /x, ... at the root), or a compound
+    /events dataset, with some columns replaced."""
+    cols = {"t": np.array([1, 2, 3], np.int64), "x": np.array([1, 2, 3], np.uint16),
+            "y": np.array([1, 2, 3], np.uint16), "p": np.array([1, 0, 1], np.int8)}
+    cols.update(columns)
+    with h5py.File(path, "w") as h:
+        if layout == "compound":
+            comp = np.zeros(3, dtype=[(r, np.asarray(c).dtype) for r, c in cols.items()])
+            for r, c in cols.items():
+                comp[r] = c
+            h["events"] = comp
+            return path
+        if layout == "evslip":
+            h.attrs["format"], h.attrs["version"] = "evslip-events", 1
+            h.attrs["width"], h.attrs["height"] = width, height
+        g = h.create_group("events") if layout == "evslip" else h
+        for r, c in cols.items():
+            g[r] = c
+    return path
+
+
+_WHERE = {"evslip": "dataset /events/{r}", "other": "dataset /{r}",
+          "compound": "dataset /events, field '{r}'"}
+
+
+@pytest.mark.parametrize("layout", ["evslip", "other", "compound"])
+@pytest.mark.parametrize("role,values,match", [
+    ("t", np.array([1.0, 2.5, 3.0]), r"event 1: t=2.5 is not an integral number"),
+    ("t", np.array([1.0, np.nan, 3.0]), r"event 1: t=nan is not a finite"),
+    ("t", np.array([1, 2, 2**63], np.uint64), r"event 2: t=9223372036854775808 does not fit"),
+    ("x", np.array([1, 65636, 3], np.int64), r"event 1: x=65636 is not an integer in 0\.\.65535"),
+    ("x", np.array([1, -1, 3], np.int32), r"event 1: x=-1 is not an integer"),
+    ("y", np.array([1.0, np.nan, 3.0]), r"event 1: y=nan is not an integer"),
+    ("y", np.array([1.0, 2.5, 3.0]), r"event 1: y=2.5 is not an integer"),
+    ("p", np.array([1, 257, 1], np.int64), r"event 1: polarity 257 is not 1"),
+    ("p", np.array([1, 0.5, 1]), r"event 1: polarity 0.5 is not 1"),
+    ("p", np.array([1, 2, 1], np.int8), r"event 1: polarity 2 is not 1"),
+])
+def test_values_a_cast_would_change_are_refused(tmp_path, layout, role, values, match):
+    """Was: t 2.5 -> 2, x 65636 -> 100, p 257 -> 1, p 0.5 -> 0, NaN -> 0 (evslip layout)."""
+    f = _h5(tmp_path / "e.h5", layout, **{role: values})
+    where = _WHERE[layout].format(r=role)
+    with pytest.raises(EventFormatError, match=match) as info:
+        read_events(f)
+    assert str(info.value).startswith(f"{f}: {where}: event ")
+
+
+@pytest.mark.parametrize("layout", ["evslip", "other"])
+@pytest.mark.parametrize("role,values,kind", [
+    ("t", np.array([b"1", b"2", b"3"]), "byte string"),
+    ("t", np.zeros(3, dtype=[("a", "<i8"), ("b", "<i8")]), "compound"),
+    ("t", np.array([True, True, True]), "boolean"),
+    ("x", np.array([1 + 1j, 2, 3]), "complex"),
+    ("y", np.zeros((3,), dtype="V2"), "compound, array or opaque"),
+    ("p", np.array(["on", "off", "on"], dtype=h5py.string_dtype()), "object"),
+])
+def test_dtypes_that_are_not_numbers_are_refused_by_name(tmp_path, layout, role, values, kind):
+    """Was: string t parsed as numbers, a compound t a TypeError traceback."""
+    f = _h5(tmp_path / "e.h5", layout, **{role: values})
+    where = _WHERE[layout].format(r=role)
+    with pytest.raises(EventFormatError, match=kind) as info:
+        open_events(f)
+    assert str(info.value).startswith(f"{f}: {where} has dtype ")
+
+
+def test_reference_dtype_is_refused_by_name(tmp_path):
+    f = tmp_path / "r.h5"
+    _h5(f)
+    with h5py.File(f, "a") as h:
+        del h["events/p"]
+        d = h["events"].create_dataset("p", (3,), dtype=h5py.ref_dtype)
+        for i in range(3):
+            d[i] = h.ref
+    with pytest.raises(EventFormatError, match=r"dataset /events/p has dtype object"):
+        read_events(f)
+
+
+def test_evslip_layout_in_other_dtypes_reads_exact_values(tmp_path):
+    f = _h5(tmp_path / "e.h5", t=np.array([1.0, 2.0, 2**40]), x=np.array([0, 65535, 7], np.int64),
+            p=np.array([True, False, True]), width=65536, height=180)
+    ea = read_events(f)
+    assert ea.events.tolist() == [(1, 0, 1, 1), (2, 65535, 2, 0), (2**40, 7, 3, 1)]
+
+
+@pytest.mark.parametrize("attrs,match", [
+    ({"width": 240.5, "height": 180}, "width=240.5 is not an integer"),
+    ({"width": True, "height": 180}, "not one number"),
+    ({"width": 240, "height": 0}, r"height=0 is not in 1\.\.65536"),
+    ({"width": 70000, "height": 180}, r"width=70000 is not in"),
+])
+def test_size_attributes_are_checked(tmp_path, attrs, match):
+    f = _h5(tmp_path / "e.h5", "other")
+    with h5py.File(f, "a") as h:
+        h.attrs.update(attrs)
+    with pytest.raises(EventFormatError, match=match):
+        open_events(f)
+
+
+def test_dsec_t_offset_is_checked(tmp_path):
+    f = _h5(tmp_path / "e.h5", "other")
+    with h5py.File(f, "a") as h:
+        h["t_offset"] = 1.5
+    with pytest.raises(EventFormatError, match=r"dataset /t_offset is 1\.5, not one integer"):
+        open_events(f)
+    with h5py.File(f, "a") as h:
+        del h["t_offset"]
+        h["t_offset"] = np.int64(2**63 - 2)
+    with pytest.raises(EventFormatError, match="event 1: t=2 plus /t_offset.*does not fit int64"):
+        read_events(f)
+
+
+def test_a_time_index_that_does_not_match_the_events_is_an_error(tmp_path):
+    ev = _events(5000)
+    f = tmp_path / "e.h5"
+    write_events(f, ev, geometry=DAVIS240C)
+    with h5py.File(f, "a") as h:
+        idx = h["events/time_index"]
+        idx[10:] = idx[10:] + 500  # shifted entries: the slices would silently lose events
+    with pytest.raises(EventFormatError, match="time index entry .* does not match"):
+        read_time_slice(f, int(ev["t"][3000]), None)
+    with h5py.File(f, "a") as h:
+        h["events/time_index"].attrs["step_us"] = 2.5
+    with pytest.raises(EventFormatError, match="step_us is 2.5, not one integer"):
+        open_events(f)
+
+
+@pytest.mark.parametrize("layout", ["evslip", "other", "compound"])
+def test_coordinate_65535_fits_the_inferred_sensor(tmp_path, layout):
+    """x = 65535 is a valid coordinate: the inferred sensor is 65536 wide (was a ValueError)."""
+    f = _h5(tmp_path / "e.h5", layout, x=np.array([1, 65535, 3], np.uint16))
+    if layout == "evslip":
+        with h5py.File(f, "a") as h:
+            del h.attrs["width"], h.attrs["height"]
+    ea = read_events(f)
+    assert ea.geometry == SensorGeometry(65536, 4)  # beyond the standard sensors: the bounds
+    assert int(ea.events["x"].max()) == 65535
+    assert read_events(f, width=65536, height=4).geometry.width == 65536
+
+
+def _virtual(path, source, n=3, source_n=3, dset="t"):
+    """A foreign-layout file whose /t is a virtual dataset mapping ``source``:/``dset``."""
+    ev = _events(n)
+    layout = h5py.VirtualLayout(shape=(n,), dtype="<i8")
+    layout[:] = h5py.VirtualSource(str(source), dset, shape=(source_n,))[:n]
+    with h5py.File(path, "w") as h:
+        h.create_virtual_dataset("t", layout, fillvalue=0)
+        h["x"], h["y"], h["p"] = ev["x"], ev["y"], ev["p"]
+    return ev
+
+
+def test_virtual_dataset_sources_must_exist(tmp_path):
+    """Was: a missing source read as fill values (t = 0 for every event)."""
+    src = tmp_path / "src.h5"
+    ev = _virtual(tmp_path / "v.h5", src.name, n=50, source_n=50)
+    with pytest.raises(EventFormatError, match=r"dataset /t is virtual and its source src\.h5:t "
+                                               "is missing.*fill values"):
+        read_events(tmp_path / "v.h5")
+    with h5py.File(src, "w") as h:
+        h["other"] = ev["t"]
+    with pytest.raises(EventFormatError, match="is missing"):
+        read_events(tmp_path / "v.h5")
+    with h5py.File(src, "w") as h:
+        h["t"] = ev["t"][:20]
+    with pytest.raises(EventFormatError, match=r"is shorter \(\(20,\)\) than its selection"):
+        read_events(tmp_path / "v.h5")
+    with h5py.File(src, "w") as h:
+        h["t"] = ev["t"]
+    np.testing.assert_array_equal(read_events(tmp_path / "v.h5").events, ev)

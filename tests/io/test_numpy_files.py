@@ -106,3 +106,69 @@ def test_writing_into_a_missing_folder_names_the_target(tmp_path, name):
     message = str(info.value)
     assert message == f"cannot create {target}: No such file or directory"
     assert ".part" not in message and ".evslip-npz" not in message
+
+
+# ---------------------------------------------------------------- checked columns (issue 15)
+def _structured(**columns):
+    cols = {"t": np.array([1, 2, 3], np.int64), "x": np.array([1, 2, 3], np.uint16),
+            "y": np.array([1, 2, 3], np.uint16), "p": np.array([1, 0, 1], np.int8)}
+    cols.update(columns)
+    arr = np.zeros(3, dtype=[(r, c.dtype) for r, c in cols.items()])
+    for r, c in cols.items():
+        arr[r] = c
+    return arr
+
+
+@pytest.mark.parametrize("role,values,match", [
+    ("t", np.array([True, True, True]), r"field 't' has dtype bool \(boolean\)"),
+    ("x", np.array([1 + 0j, 2, 3]), r"field 'x' has dtype complex128"),
+    ("x", np.array([1, 65536, 3], np.int32), r"field 'x': event 1: x=65536 is not an integer"),
+    ("y", np.array([1, np.inf, 3]), r"field 'y': event 1: y=inf is not an integer"),
+    ("p", np.array([1, 0.5, 1]), r"field 'p': event 1: polarity 0.5 is not"),
+    ("t", np.array([1, 2, 2**63], np.uint64), r"field 't': event 2: t=9223372036854775808 does"),
+])
+def test_npy_and_npz_refuse_by_field(tmp_path, role, values, match):
+    arr = _structured(**{role: values})
+    np.save(tmp_path / "e.npy", arr)
+    np.savez(tmp_path / "one.npz", events=arr)
+    np.savez(tmp_path / "split.npz", **{r: arr[r] for r in "txyp"})
+    split_match = match.replace(f"field '{role}'", f"member '{role}'")
+    for name, m in (("e.npy", match), ("one.npz", match), ("split.npz", split_match)):
+        with pytest.raises(EventFormatError, match=m):
+            read_events(tmp_path / name)
+
+
+def test_2d_array_errors_name_the_column(tmp_path):
+    np.save(tmp_path / "c.npy", np.array([[1, 2, 3, 1], [2, 70000, 3, 0]]))
+    with pytest.raises(EventFormatError, match=r"column 1 \(x\): event 1: x=70000"):
+        read_events(tmp_path / "c.npy")
+    with pytest.raises(EventFormatError, match=r"column 1 \(y\): event 1: y=70000"):
+        read_events(tmp_path / "c.npy", columns="tyxp")
+
+
+def test_integer_times_in_a_finer_unit_are_rounded_to_the_nearest_us(tmp_path):
+    arr = _structured(t=np.array([1499, 1500, 2501], np.int64))
+    np.save(tmp_path / "e.npy", arr)
+    assert read_events(tmp_path / "e.npy", time_unit="ns").events["t"].tolist() == [1, 2, 3]
+    arr = _structured(t=np.array([49.007117999, 49.007118, 49.0071185]))
+    np.save(tmp_path / "s.npy", arr)
+    assert read_events(tmp_path / "s.npy", time_unit="s").events["t"].tolist() == [
+        49007118, 49007118, 49007119]
+
+
+def test_npz_size_members_are_checked(tmp_path):
+    arr = _structured()
+    np.savez(tmp_path / "e.npz", **{r: arr[r] for r in "txyp"}, width=np.float64(240.5),
+             height=np.int64(180))
+    with pytest.raises(EventFormatError, match="width=240.5 is not an integer"):
+        open_events(tmp_path / "e.npz")
+
+
+@pytest.mark.parametrize("name", ["e.npy", "e.npz"])
+def test_coordinate_65535_fits_the_inferred_sensor(tmp_path, name):
+    """Was: ValueError 'SensorGeometry.width=65536 does not fit uint16 coordinates'."""
+    ev = make_events([1, 2], [65535, 3], [2, 65535], [1, 0])
+    write_events(tmp_path / name, ev, format=name[2:])
+    ea = read_events(tmp_path / name)
+    assert ea.geometry == SensorGeometry(65536, 65536)
+    np.testing.assert_array_equal(ea.events, ev)

@@ -16,7 +16,14 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from evslip.core import EVENT_DTYPE, SensorGeometry
+from evslip.core import (
+    EVENT_DTYPE,
+    ColumnError,
+    SensorGeometry,
+    coordinate_column,
+    polarity_column,
+    time_column_us,
+)
 from evslip.errors import ConfigError, EventFormatError, MissingDependencyError
 from evslip.io.open import OrderGuard, check_on_unsorted, geometry_from_options, rechunk
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
@@ -30,6 +37,10 @@ _PASS_THROUGH = (KeyboardInterrupt, SystemExit, GeneratorExit)
 _MAGIC = b"#!AER-DAT4.0\r\n"
 _STREAM_TYPES = {"EVTS": "events", "FRME": "frame", "IMUS": "imus", "TRIG": "triggers"}
 _EVENT_BYTES = 16  # flatbuffers struct Event {t: int64; x: int16; y: int16; on: bool} + padding
+_EVENT = np.dtype({"names": ["t", "x", "y", "on"], "formats": ["<i8", "<i2", "<i2", "u1"],
+                   "offsets": [0, 8, 10, 12], "itemsize": _EVENT_BYTES})
+#: The decoder returns the int16 coordinates as uint16: a larger value was negative in the file.
+_INT16_MAX = 32767
 
 
 class _Reader:
@@ -90,7 +101,8 @@ def _parse_description(text: str, path: str, offset: int) -> dict[int, dict[str,
             sizes = {} if size is None else {a.get("key"): (a.text or "") for a in size.findall("attr")}
             try:
                 info["width"], info["height"] = int(sizes["sizeX"]), int(sizes["sizeY"])
-                if not (0 <= info["width"] < 2**16 and 0 <= info["height"] < 2**16):
+                # DV stores the size as uint16 (the decoder refuses more); x, y are int16
+                if not (0 < info["width"] < 2**16 and 0 < info["height"] < 2**16):
                     raise ValueError
             except (KeyError, ValueError):
                 raise EventFormatError(f"AEDAT4 stream {name} has no valid sizeX/sizeY",
@@ -175,11 +187,24 @@ def check_aedat4(path: str) -> tuple[dict[int, dict[str, Any]], int]:
                     n = body.unpack("<I", vec)
                     if vec + 4 + n * _EVENT_BYTES > len(body.data):
                         body.fail(f"{n} events do not fit in the packet", vec)
+                    _check_event_bytes(body, vec + 4, n)
             else:
                 f.seek(plen, os.SEEK_CUR)
             pos += 8 + plen
             index += 1
     return streams, compression
+
+
+def _check_event_bytes(body: _Reader, at: int, n: int) -> None:
+    """The bytes the decoder does not check: ``on`` must be 0 or 1 (it reads any other byte as
+    ON), ``x`` and ``y`` non-negative (it returns the int16 as uint16)."""
+    ev = np.frombuffer(body.data, dtype=_EVENT, count=n, offset=at)
+    for name, bad in (("on", ev["on"] > 1), ("x", ev["x"] < 0), ("y", ev["y"] < 0)):
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            body.fail(f"event {k} has {name}={int(ev[name][k])}"
+                      + (" (a bool must be 0 or 1)" if name == "on" else ""),
+                      at + k * _EVENT_BYTES + _EVENT.fields[name][1])
 
 
 def _decoder_class():
@@ -278,14 +303,22 @@ class Aedat4Reader(EventStream):
                 continue
             raw = packet["events"]
             out = np.empty(raw.shape[0], dtype=EVENT_DTYPE)
-            t = raw["t"]
-            if t.dtype.kind == "u" and t.size and t.max() >= 2**63:
-                raise EventFormatError("timestamp overflows int64", path=self.path,
-                                       message_index=index - 1)
-            out["t"] = t.astype(np.int64)
-            out["x"] = raw["x"]
-            out["y"] = raw["y"]
-            out["p"] = raw["on"].astype(np.int8)
+            role = "t"
+            try:  # the decoder's columns, checked as every reader's (evslip.core.columns)
+                out["t"] = time_column_us(raw["t"])
+                for role in ("x", "y"):
+                    col = raw[role]
+                    if col.dtype.kind == "u" and col.size and int(col.max()) > _INT16_MAX:
+                        k = int(np.flatnonzero(col > _INT16_MAX)[0])
+                        raise ColumnError(f"{role} is negative in the file (int16 "
+                                          f"{int(col[k]) - 65536})", k)
+                    out[role] = coordinate_column(col, role)
+                role = "p"
+                out["p"] = polarity_column(raw["on"])
+            except ColumnError as exc:
+                where = "" if exc.index is None else f"event {exc.index} of the packet: "
+                raise EventFormatError(f"{where}{role}: {exc.reason}", path=self.path,
+                                       message_index=index - 1) from None
             yield out
 
     def _chunks(self) -> Iterator[np.ndarray]:

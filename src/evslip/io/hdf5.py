@@ -29,9 +29,17 @@ from typing import Any
 import h5py
 import numpy as np
 
-from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry
+from evslip.core import (
+    EVENT_DTYPE,
+    ColumnError,
+    EventArray,
+    SensorGeometry,
+    column_dtype_problem,
+    geometry_from_values,
+)
+from evslip.core.columns import INT64_MAX, INT64_MIN
 from evslip.errors import ConfigError, EventFormatError
-from evslip.io.numpy_io import _ALIASES, _convert, _reader_options
+from evslip.io.numpy_io import _ALIASES, _convert, _reader_options, column_error
 from evslip.io.open import (
     OrderGuard,
     check_target,
@@ -152,19 +160,47 @@ class Hdf5Reader(EventStream):
                 raise EventFormatError(f"the t, x, y, p datasets have shapes {lengths}; they must "
                                        "be 1-D and of one length", path=self.path)
             self._n = int(self._columns["t"].shape[0])
+            self._labels = {r: f"dataset {ds.name}" for r, ds in self._columns.items()}
+            dtypes = {r: ds.dtype for r, ds in self._columns.items()}
+            for ds in self._columns.values():
+                self._check_virtual(ds)
         else:
             if len(self._compound.shape) != 1:
                 raise EventFormatError(f"compound event dataset has shape {self._compound.shape}",
                                        path=self.path)
             self._n = int(self._compound.shape[0])
+            self._labels = {r: f"dataset {self._compound.name}, field {n!r}"
+                            for r, n in self._compound_fields.items()}
+            dtypes = {r: self._compound.dtype.fields[n][0] for r, n in self._compound_fields.items()}
+            self._check_virtual(self._compound)
+        # every dtype is checked before anything is read: a string, compound, reference or
+        # bool t (and so on) is refused here, naming the dataset, never cast
+        for role, dt in dtypes.items():
+            problem = column_dtype_problem(dt, role)
+            if problem is not None:
+                raise EventFormatError(f"{self._labels[role]} {problem}", path=self.path)
+        # the evslip layout in its own dtypes is read by plain assignment
+        self._native = self.layout == "evslip" and all(
+            dtypes[r] == EVENT_DTYPE[r] for r in "txyp")
         if self.layout != "evslip" and "t_offset" in f and isinstance(f["t_offset"], h5py.Dataset):
-            self._t_offset = int(np.asarray(f["t_offset"][()]).reshape(-1)[0])  # DSEC
+            self._t_offset = self._integer_value(f["t_offset"][()], "dataset /t_offset")  # DSEC
         if self.layout == "evslip":
             idx = f.get("events/time_index")
             if isinstance(idx, h5py.Dataset) and idx.shape and idx.shape[0] > 0:
+                if len(idx.shape) != 1 or idx.dtype.kind not in "iu":
+                    raise EventFormatError(f"dataset {idx.name} has shape {idx.shape} and dtype "
+                                           f"{idx.dtype}; a time index is 1-D integers",
+                                           path=self.path)
+                self._check_virtual(idx)
                 self._index = idx
-                self._t_origin = int(idx.attrs["t_origin_us"])
-                self._step = int(idx.attrs["step_us"])
+                for key in ("t_origin_us", "step_us"):
+                    if key not in idx.attrs:
+                        raise EventFormatError(f"dataset {idx.name} has no attribute {key!r}",
+                                               path=self.path)
+                self._t_origin = self._integer_value(idx.attrs["t_origin_us"],
+                                                     f"attribute {idx.name}.t_origin_us")
+                self._step = self._integer_value(idx.attrs["step_us"],
+                                                 f"attribute {idx.name}.step_us")
                 if self._step <= 0:
                     raise EventFormatError(f"time index step {self._step} us", path=self.path)
         if self._geometry is None:
@@ -172,13 +208,69 @@ class Hdf5Reader(EventStream):
                 for wk, hk in (("width", "height"), ("sensor_width", "sensor_height")):
                     if wk in attrs and hk in attrs:
                         try:
-                            self._geometry = SensorGeometry(int(attrs[wk]), int(attrs[hk]))
-                        except (ValueError, TypeError):
+                            self._geometry = geometry_from_values(attrs[wk], attrs[hk])
+                        except ValueError as exc:
                             raise EventFormatError(f"bad sensor size attributes {wk}={attrs[wk]!r}, "
-                                                   f"{hk}={attrs[hk]!r}", path=self.path) from None
+                                                   f"{hk}={attrs[hk]!r}: {exc}",
+                                                   path=self.path) from None
                         break
                 if self._geometry is not None:
                     break
+
+    def _integer_value(self, value: Any, what: str) -> int:
+        """One integer (an integral float too) read from the file, else an EventFormatError."""
+        arr = np.asarray(value)
+        ok = arr.size == 1 and arr.dtype.kind in "iuf"
+        if ok:
+            v = arr.reshape(-1)[0]
+            ok = arr.dtype.kind != "f" or bool(np.isfinite(v) and v == np.floor(v))
+            ok = ok and INT64_MIN <= v <= INT64_MAX
+        if not ok:
+            shown = arr.reshape(-1)[0].item() if arr.size == 1 else value
+            raise EventFormatError(f"{what} is {shown!r}, not one integer", path=self.path)
+        return int(v)
+
+    def _check_virtual(self, ds: h5py.Dataset) -> None:
+        """Refuse a virtual dataset whose sources are missing or too short: HDF5 reads their
+        part as fill values (zeros), which would be events at t = 0, (0, 0)."""
+        if not ds.is_virtual:
+            return
+        here = os.path.dirname(os.path.abspath(self.path))
+        prefix = os.environ.get("HDF5_VDS_PREFIX")
+        for vmap in ds.virtual_sources():
+            name, dset = vmap.file_name, vmap.dset_name
+            what = (f"dataset {ds.name} is virtual and its source {name}:{dset} is "
+                    f"{{}} (HDF5 would read fill values in its place)")
+            if name == ".":
+                candidates = [None]
+            elif os.path.isabs(name):
+                candidates = [name]
+            else:
+                candidates = [os.path.join(d, name) for d in (prefix, here) if d] + [name]
+            found = None
+            for cand in candidates:
+                if cand is None:
+                    found = self._file.get(dset)
+                    found = found.shape if isinstance(found, h5py.Dataset) else None
+                    break
+                if os.path.isfile(cand):
+                    try:
+                        with h5py.File(cand, "r") as src:
+                            obj = src.get(dset)
+                            found = obj.shape if isinstance(obj, h5py.Dataset) else None
+                    except _H5_ERRORS:
+                        found = None
+                    break
+            if found is None:
+                raise EventFormatError(what.format("missing"), path=self.path)
+            try:
+                _, end = vmap.src_space.get_select_bounds()
+            except _H5_ERRORS:
+                continue  # no bounded selection to check (unlimited)
+            if end is not None and (len(end) != len(found)
+                                    or any(e >= n for e, n in zip(end, found, strict=False))):
+                raise EventFormatError(what.format(f"shorter ({found}) than its selection"),
+                                       path=self.path)
 
     @staticmethod
     def _split_columns(group: h5py.Group) -> dict[str, h5py.Dataset] | None:
@@ -218,19 +310,30 @@ class Hdf5Reader(EventStream):
         if t.shape[0] != j - i:
             raise EventFormatError(f"events {i}..{j}: dataset shorter than announced",
                                    path=self.path)
-        if self.layout == "evslip":
+        if self._native:  # the evslip layout in its own dtypes: only p can be wrong
             if out is None:
                 out = np.empty(j - i, dtype=EVENT_DTYPE)
             out["t"], out["x"], out["y"], out["p"] = t, x, y, p
             bad = (out["p"] != 0) & (out["p"] != 1)
             if bad.any():
                 k = int(np.flatnonzero(bad)[0])
-                raise EventFormatError(f"event {i + k} has polarity {int(out['p'][k])}",
-                                       path=self.path)
+                raise column_error(ColumnError(f"polarity {int(out['p'][k])} is not 1 (ON) or 0 "
+                                               "(OFF)", k), "p", self.path, i, self._labels)
             return out
-        events = _convert(t, x, y, p, self.time_unit, self.path, i)
+        # the evslip layout in other dtypes is microseconds; others' layouts may say a unit
+        evslip = self.layout == "evslip"
+        events = _convert(t, x, y, p, None if evslip else self.time_unit, self.path, i,
+                          self._labels, unit_hint=not evslip)
         if self._t_offset:
-            events["t"] += self._t_offset
+            tt = events["t"]
+            bad = (tt > INT64_MAX - self._t_offset if self._t_offset > 0
+                   else tt < INT64_MIN - self._t_offset)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise EventFormatError(f"event {i + k}: t={int(tt[k])} plus /t_offset="
+                                       f"{self._t_offset} does not fit int64 microseconds",
+                                       path=self.path)
+            tt += self._t_offset
         if out is None:
             return events
         out[...] = events
@@ -256,7 +359,13 @@ class Hdf5Reader(EventStream):
             if not 0 <= lo <= hi <= self._n:
                 raise EventFormatError(f"time index entry {k} is inconsistent", path=self.path)
             ts = self._read(lo, hi)["t"]
-            return lo + int(np.searchsorted(ts, t, side="left"))
+            r = lo + int(np.searchsorted(ts, t, side="left"))
+            # inside [lo, hi) the search is right; at its ends, a wrong index would go unseen
+            if (r == lo and lo > 0 and self._t_at(lo - 1) >= t) or (
+                    r == hi and hi < self._n and self._t_at(hi) < t):
+                raise EventFormatError(f"time index entry {k} does not match the events",
+                                       path=self.path)
+            return r
         while hi - lo > 4096:  # binary search on the dataset, then one block
             mid = (lo + hi) // 2
             if self._t_at(mid) < t:

@@ -25,7 +25,16 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from evslip.core import EVENT_DTYPE, SensorGeometry
+from evslip.core import (
+    EVENT_DTYPE,
+    ColumnError,
+    SensorGeometry,
+    column_dtype_problem,
+    coordinate_column,
+    geometry_from_values,
+    polarity_column,
+    time_column_us,
+)
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io.open import (
     OrderGuard,
@@ -44,7 +53,7 @@ _ALIASES = {
     "y": ("y",),
     "p": ("p", "pol", "polarity", "on"),
 }
-_UNIT_SCALE = {"s": 1e6, "ms": 1e3, "us": 1.0, "ns": 1e-3}
+_UNIT_SCALE = {"s": 1e6, "ms": 1e3, "us": 1.0, "ns": 1e-3}  # the accepted time_unit values
 _MAGIC = b"\x93NUMPY"
 
 
@@ -69,7 +78,8 @@ class _Layout:
                                            f"{role!r} (or {', '.join(aliases[1:]) or 'an alias'})",
                                            path=path)
                 self.fields[role] = name
-            self.kinds = {r: dtype.fields[n][0].kind for r, n in self.fields.items()}
+            dtypes = {r: dtype.fields[n][0] for r, n in self.fields.items()}
+            self.labels = {r: f"{what}: field {n!r}" for r, n in self.fields.items()}
         else:
             if len(shape) != 2 or shape[1] != 4:
                 raise EventFormatError(f"{what} has shape {shape}; expected a structured array or "
@@ -78,11 +88,12 @@ class _Layout:
             if sorted(order) != ["p", "t", "x", "y"]:
                 raise ConfigError(f"columns={columns!r} must be an order of t, x, y, p")
             self.fields = {r: order.index(r) for r in "txyp"}
-            self.kinds = {r: dtype.kind for r in "txyp"}
-        for role, kind in self.kinds.items():
-            if kind not in "biuf":
-                raise EventFormatError(f"{what}: field {role!r} is not numeric (kind {kind!r})",
-                                       path=path)
+            dtypes = dict.fromkeys("txyp", dtype)
+            self.labels = {r: f"{what}: column {i} ({r})" for r, i in self.fields.items()}
+        for role, dt in dtypes.items():
+            problem = column_dtype_problem(dt, role)
+            if problem is not None:
+                raise EventFormatError(f"{self.labels[role]} {problem}", path=path)
 
     def get(self, block: np.ndarray, role: str) -> np.ndarray:
         key = self.fields[role]
@@ -90,54 +101,38 @@ class _Layout:
 
 
 def _convert(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, time_unit: str | None,
-             path: str, first: int) -> np.ndarray:
-    """Turn four columns of any numeric dtype into an EVENT_DTYPE array, refusing bad values."""
+             path: str, first: int, labels: dict[str, str] | None = None, *,
+             unit_hint: bool = True) -> np.ndarray:
+    """Turn four columns into an EVENT_DTYPE array with the checks of :mod:`evslip.core.columns`
+    (dtype kind, integral, in range, finite: never a bare cast). ``first`` is the index of the
+    first event in the file; ``labels`` name each column in the errors (``"dataset /events/x"``);
+    ``unit_hint``: a fractional time without a unit suggests the ``time_unit`` option."""
     out = np.empty(t.shape[0], dtype=EVENT_DTYPE)
-    if t.dtype.kind == "f":
-        if not np.isfinite(t).all():
-            i = int(np.flatnonzero(~np.isfinite(t))[0])
-            raise EventFormatError(f"event {first + i} has a non-finite time {t[i]}", path=path)
-        if time_unit is None:
-            if not (t == np.round(t)).all():
-                raise EventFormatError("the time field is floating point with fractions; say its "
-                                       "unit with time_unit='s' (or 'ms', 'us', 'ns')", path=path)
-            time_unit = "us"
-        scaled = np.round(t.astype(np.float64) * _UNIT_SCALE[time_unit])
-        if np.abs(scaled).max(initial=0) >= 2**63:
-            raise EventFormatError("times overflow int64 microseconds", path=path)
-        out["t"] = scaled.astype(np.int64)
-    else:
-        if t.dtype.kind == "u" and t.dtype.itemsize == 8 and t.size and t.max() >= 2**63:
-            raise EventFormatError("times overflow int64 microseconds", path=path)
-        tt = t.astype(np.int64)
-        if time_unit in (None, "us"):
-            out["t"] = tt
-        elif time_unit == "ns":
-            out["t"] = np.floor_divide(tt, 1000)
-        else:
-            mult = int(_UNIT_SCALE[time_unit])
-            if tt.size and np.abs(tt).max() > (2**63 - 1) // mult:
-                raise EventFormatError("times overflow int64 microseconds", path=path)
-            out["t"] = tt * mult
-    for name, col in (("x", x), ("y", y)):
-        bad = ~((col >= 0) & (col <= 65535))
-        if col.dtype.kind == "f":
-            bad |= col != np.floor(col)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise EventFormatError(f"event {first + i} has {name}={col[i]}, not an integer in "
-                                   "0..65535", path=path)
-        out[name] = col
-    if p.dtype.kind == "b":
-        out["p"] = p
-    else:
-        bad = ~((p == 0) | (p == 1) | (p == -1))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise EventFormatError(f"event {first + i} has polarity {p[i]}, expected 1 or 0/-1",
-                                   path=path)
-        out["p"] = p > 0
+    for role, col in (("t", t), ("x", x), ("y", y), ("p", p)):
+        try:
+            if role == "t":
+                out["t"] = time_column_us(col, time_unit)
+            elif role == "p":
+                out["p"] = polarity_column(col)
+            else:
+                out[role] = coordinate_column(col, role)
+        except ColumnError as exc:
+            if role == "t" and time_unit is None and unit_hint and "integral" in exc.reason:
+                exc = ColumnError(exc.reason + "; say their unit with time_unit='s' (or 'ms', "
+                                  "'us', 'ns')", exc.index)
+            raise column_error(exc, role, path, first, labels) from None
     return out
+
+
+def column_error(exc: ColumnError, role: str, path: str, first: int = 0,
+                 labels: dict[str, str] | None = None, offset: int | None = None
+                 ) -> EventFormatError:
+    """The EventFormatError of a refused column: the file, the column, the event index."""
+    label = (labels or {}).get(role, f"the {role} column")
+    if exc.index is None:
+        return EventFormatError(f"{label} {exc.reason}", path=path, offset=offset)
+    return EventFormatError(f"{label}: event {first + exc.index}: {exc.reason}", path=path,
+                            offset=offset)
 
 
 def _reader_options(time_unit: str | None, on_unsorted: str, geometry: SensorGeometry | None,
@@ -166,7 +161,7 @@ class _ArrayReader(EventStream):
     def _events(self) -> Iterator[np.ndarray]:
         first = 0
         for t, x, y, p in self._blocks():
-            chunk = _convert(t, x, y, p, self.time_unit, self.path, first)
+            chunk = _convert(t, x, y, p, self.time_unit, self.path, first, self._labels)
             first += chunk.shape[0]
             yield chunk
 
@@ -219,6 +214,7 @@ class NpyReader(_ArrayReader):
                          height=height, time_unit=time_unit, on_unsorted=on_unsorted)
         self._array, self._header_bytes = _open_npy_mmap(self.path)
         self._layout = _Layout(self._array.dtype, self._array.shape, columns, self.path, "the array")
+        self._labels = self._layout.labels
         self._n = int(self._array.shape[0])
 
     def _blocks(self):
@@ -321,10 +317,11 @@ class NpzReader(_ArrayReader):
             if len(lengths) != 1 or any(len(s) != 1 for s in lengths):
                 raise EventFormatError(f"the t, x, y, p members have shapes {sorted(lengths)}; "
                                        "they must be 1-D and of one length", path=self.path)
+            self._labels = {r: f"member {k!r}" for r, k in self._split.items()}
             for role, k in self._split.items():
-                if headers[k][0].kind not in "biuf":
-                    raise EventFormatError(f"member {k!r} ({role}) is not numeric "
-                                           f"(dtype {headers[k][0]})", path=self.path)
+                problem = column_dtype_problem(headers[k][0], role)
+                if problem is not None:
+                    raise EventFormatError(f"member {k!r} {problem}", path=self.path)
             self._n = int(next(iter(lengths))[0])
         else:
             candidates = [k for k, (dt, shp) in headers.items()
@@ -342,12 +339,12 @@ class NpzReader(_ArrayReader):
             self._key = candidates[0]
             dt, shp = headers[self._key]
             self._layout = _Layout(dt, shp, columns, self.path, f"member {self._key!r}")
+            self._labels = self._layout.labels
             self._n = int(shp[0])
         if self._geometry is None and "width" in headers and "height" in headers:
             try:
-                w = int(self._load_small("width"))
-                h = int(self._load_small("height"))
-                self._geometry = SensorGeometry(w, h)
+                self._geometry = geometry_from_values(self._load_small("width"),
+                                                      self._load_small("height"))
             except (ValueError, TypeError, zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
                 raise EventFormatError(f"bad width/height members ({exc})", path=self.path) from None
 
@@ -479,7 +476,6 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                     zf.writestr(name + ".npy", _small_npy(arr))
         os.replace(part, target)
     finally:
-        archive.close()
         shutil.rmtree(tmpdir, ignore_errors=True)
         remove_part(part)
 

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from evslip.core import EVENT_DTYPE, SensorGeometry
+from evslip.core import EVENT_DTYPE, MAX_SENSOR_SIZE, SensorGeometry
 from evslip.errors import EventFormatError, EvslipError
 from evslip.io.codecs import ChunkFiller, check_on_unsorted, make_decoder, order_and_bounds
 from evslip.io.codecs import _kernels as K
@@ -486,7 +486,7 @@ class BagEventStream(EventStream):
             except Exception as exc:  # noqa: BLE001
                 raise EventFormatError(f"corrupt {self.msgtype} message: {exc}", path=self.path,
                                        message_index=index) from None
-            if width <= 0 or height <= 0 or width > 65535 or height > 65535:
+            if not (0 < width <= MAX_SENSOR_SIZE and 0 < height <= MAX_SENSOR_SIZE):
                 raise EventFormatError(
                     f"the messages give the sensor size {width}x{height}; pass geometry= (or "
                     "width=, height=) to read them", path=self.path, message_index=index)
