@@ -1,7 +1,8 @@
 """Plain-Python twin of ``evslip.io._kernels.parse_text``: slow, obviously correct, tests only.
 
 Each event line is split on blanks / one comma or semicolon; the time is converted with
-``fractions.Fraction`` (exact decimal arithmetic) and floored to microseconds.
+``fractions.Fraction`` (exact decimal arithmetic) and rounded to the nearest microsecond,
+halves upward (``floor(t + 1/2)``); it must fit int64.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ def naive_parse(text: str, *, time_unit: str = "s", columns: str = "txyp") -> np
         assert len(fields) == 4, line
         assert all(_NUMBER.match(f) for f in fields), line
         value = dict(zip(columns, fields, strict=True))
-        t = math.floor(Fraction(value["t"]) * _UNIT[time_unit])
+        t = math.floor(Fraction(value["t"]) * _UNIT[time_unit] + Fraction(1, 2))
+        assert -(2**63) <= t < 2**63, line
         x = Fraction(value["x"])
         y = Fraction(value["y"])
         p = Fraction(value["p"])

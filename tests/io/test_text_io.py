@@ -35,29 +35,31 @@ def test_real_davis240c_file(shared_data, sequence):
     np.testing.assert_array_equal(ea.events["x"], ref[:, 1])
     np.testing.assert_array_equal(ea.events["y"], ref[:, 2])
     np.testing.assert_array_equal(ea.events["p"], ref[:, 3])
-    assert np.abs(ea.events["t"] - ref[:, 0] * 1e6).max() < 1.0
+    # the nearest microsecond: the 9-decimal stamps are integer microseconds plus float noise
+    # (49.007117999 is 49 007 118 us); flooring moved about half of them 1 us early
+    np.testing.assert_array_equal(ea.events["t"], np.round(ref[:, 0] * 1e6).astype(np.int64))
 
 
-def test_seconds_are_floored_exactly_from_digits(tmp_path):
+def test_seconds_are_rounded_exactly_from_digits(tmp_path):
     f = tmp_path / "e.txt"
     # 0.000003 * 1e6 is 2.9999999999999996 in floats: the digits say 3 us exactly
     f.write_text("0.000003 1 2 1\n43.499039001 3 4 0\n1.0000019999 5 6 1\n2.5e-1 7 8 0\n")
     with pytest.raises(EventFormatError, match="not sorted"):
         read_events(f)
     f.write_text("0.000003 1 2 1\n1.0000019999 5 6 1\n43.499039001 3 4 0\n4.35e1 7 8 0\n")
-    assert read_events(f).events["t"].tolist() == [3, 1000001, 43499039, 43500000]
+    assert read_events(f).events["t"].tolist() == [3, 1000002, 43499039, 43500000]
 
 
 @pytest.mark.parametrize("text,kwargs,expected_t", [
     ("10 1 2 1\n20 3 4 0\n", {}, [10, 20]),                              # integer us (auto)
     ("t,x,y,p\n0.5,1,2,1\n0.75,3,4,-1\n", {}, [500000, 750000]),         # CSV header, p -1
     ("x\ty\tt\tp\n1\t2\t5\t1\n3\t4\t6\t0\n", {}, [5, 6]),                # header reorders columns
-    ("timestamp_ns x y polarity\n1500 1 2 1\n2999 3 4 0\n", {}, [1, 2]),  # unit in the header
+    ("timestamp_ns x y polarity\n1499 1 2 1\n2500 3 4 0\n", {}, [1, 3]),  # unit in the header
     ("# comment\n\n% other\r\n1 1 2 1\r\n2 3 4 0\r\n", {}, [1, 2]),      # comments, CRLF
     ("1 , 1 , 2 , 1\n2;3;4;0", {}, [1, 2]),                             # separators, no final newline
     ("1 1 2 1\n2 3 4 0\n", {"time_unit": "ms"}, [1000, 2000]),
     ("2 1 2 1\n1 3 4 0\n3 5 6 1\n", {"on_unsorted": "drop"}, [2, 3]),
-    ("-0.0000015 1 2 1\n-0.000001 3 4 0\n", {"time_unit": "s"}, [-2, -1]),  # floor below zero
+    ("-0.0000016 1 2 1\n-0.0000015 3 4 0\n", {"time_unit": "s"}, [-2, -1]),  # halves upward
     ("1 2 1 1\n", {"columns": "xtyp"}, [2]),
 ])
 def test_text_variants(tmp_path, text, kwargs, expected_t):
@@ -228,3 +230,125 @@ def test_writing_into_a_missing_folder_names_the_target(tmp_path):
     with pytest.raises(ConfigError) as info:
         write_events(target, ev, geometry=DAVIS240C)
     assert str(info.value) == f"cannot create {target}: No such file or directory"
+
+
+# ---------------------------------------------------------------- exact times (issue 15)
+def _both_kernels(f, **kw):
+    """The events of the fast path and of the general kernel (they must agree)."""
+    fast = TextReader(f, **kw).read_all().events
+    general = TextReader(f, **kw)
+    general._force_general = True
+    slow = general.read_all().events
+    np.testing.assert_array_equal(fast, slow)
+    return fast
+
+
+@pytest.mark.parametrize("time,unit,expected", [
+    ("9223372036854775807", "us", 2**63 - 1),               # was ...800: a digit dropped
+    ("-9223372036854775807", "us", -(2**63 - 1)),
+    ("1234567890123456789", "us", 1234567890123456789),     # was ...780
+    ("9223372036854.775807", "s", 2**63 - 1),
+    ("9223372036854.7758074999999", "s", 2**63 - 1),
+    ("9.223372036854775807e18", "us", 2**63 - 1),
+    ("9223372036854775807000", "ns", 2**63 - 1),
+    ("9223372036854775806500", "ns", 2**63 - 1),             # half: upward
+    ("0.0000000000000000000000000000000000000000000000000000000000000000000000001", "s", 0),
+    ("1.00000149999999999999999999999999999", "s", 1000001),
+    ("1.00000150000000000000000000000000000", "s", 1000002),
+    ("-1.00000150000000000000000000000000000", "s", -1000001),
+    ("-1.00000150000000000000000000000000001", "s", -1000002),
+    ("000000000000000000000000000000000000042", "us", 42),
+    ("4200000000000000000000000000e-26", "us", 42),
+])
+def test_times_are_exact_from_all_their_digits(tmp_path, time, unit, expected):
+    f = tmp_path / "e.txt"
+    f.write_text(f"{time} 1 2 1\n")
+    assert _both_kernels(f, time_unit=unit)["t"].tolist() == [expected]
+    assert naive_parse(f.read_text(), time_unit=unit)["t"].tolist() == [expected]
+
+
+@pytest.mark.parametrize("time,unit", [
+    ("9223372036854775808", "us"),                           # was accepted as ...800
+    ("99999999999999999999", "us"),
+    ("-9223372036854775808", "us"),
+    ("9223372036854.7758075", "s"),                          # rounds past the limit
+    ("9223372036854775807500", "ns"),
+    ("1e19", "us"),
+    ("1e99999", "s"),
+])
+def test_times_beyond_int64_are_refused(tmp_path, time, unit):
+    f = tmp_path / "e.txt"
+    f.write_text(f"1 1 2 1\n{time} 1 2 1\n")
+    with pytest.raises(EventFormatError, match="does not fit int64") as info:
+        _both_kernels(f, time_unit=unit)
+    assert info.value.offset == 8 and "line 2" in str(info.value)
+
+
+def test_coordinates_are_exact_from_all_their_digits(tmp_path):
+    f = tmp_path / "e.txt"
+    f.write_text("1 0000000000000000000000012 12.000000000000000000000000000 1\n"
+                 "2 65535 1.2e1 -1\n")
+    assert _both_kernels(f).tolist() == [(1, 12, 12, 1), (2, 65535, 12, 0)]
+    for bad in ("12.0000000000000000000000001", "65536", "1e5", "100000000000000000000000"):
+        f.write_text(f"1 {bad} 2 1\n")
+        with pytest.raises(EventFormatError, match="integers in 0..65535"):
+            read_events(f)
+
+
+def test_event_camera_dataset_stamps_round_to_their_microsecond(tmp_path):
+    """The ECD stamps are integer microseconds turned into seconds through floats: 9 decimals
+    with +-1 ns of noise. Flooring put 49.007117999 at 49007117 us, 1 us before 49.007118000,
+    and tied it with the events of 49007117 us; rounding gives both their microsecond."""
+    f = tmp_path / "ecd.txt"
+    f.write_text("49.007117000 10 10 1\n49.007117999 11 10 0\n49.007118000 12 10 1\n"
+                 "49.007118001 13 10 0\n49.0071185 14 10 1\n49.007118999 15 10 0\n")
+    t = _both_kernels(f)["t"].tolist()
+    assert t == [49007117, 49007118, 49007118, 49007118, 49007119, 49007119]
+    assert naive_parse(f.read_text())["t"].tolist() == t
+
+
+# ---------------------------------------------------------------- long lines (issue 15)
+@pytest.mark.parametrize("block_bytes", [1, 100, 4095, 4096, 4097, 4100, 1 << 20])
+def test_lines_over_4096_bytes_are_refused_wherever_they_fall(tmp_path, block_bytes):
+    """Was: a complete long line inside a block was accepted (only a carried one was refused)."""
+    f = tmp_path / "e.txt"
+    ok_event = "2 3 4 1" + " " * (4096 - 7)        # 4096 bytes before the newline
+    ok_crlf = "3 3 4 1" + " " * (4095 - 7) + "\r"  # 4096 with its '\r'
+    f.write_bytes(f"1 2 3 1\n{ok_event}\n{ok_crlf}\n#{'c' * 4095}\n4 1 1 0\n".encode())
+    assert len(read_events(f, block_bytes=block_bytes)) == 4
+    lines = ["1 2 3 1", "# " + "c" * 4095, "2 3 4 1"]  # a 4097-byte comment
+    for long_line in ("# " + "c" * 4095, "2 3 4 1" + " " * 4090, "2 3 4 1" + " " * 4089 + "\r",
+                      " " * 4097, "2" + "0" * 4096 + " 3 4 1"):
+        lines[1] = long_line
+        f.write_bytes(("\n".join(lines) + "\n").encode())
+        for force_general in (False, True):
+            reader = TextReader(f, block_bytes=block_bytes)
+            reader._force_general = force_general
+            with pytest.raises(EventFormatError, match="longer than 4096 bytes") as info:
+                reader.read_all()
+            assert info.value.offset == 8 and "line 2" in str(info.value)
+
+
+def test_a_long_line_before_the_first_event_is_refused(tmp_path):
+    f = tmp_path / "e.txt"
+    f.write_bytes(b"# short\n#" + b"x" * 4096 + b"\n1 2 3 1\n")
+    with pytest.raises(EventFormatError, match="line 2: a line longer than 4096") as info:
+        read_events(f)
+    assert info.value.offset == 8
+
+
+# ---------------------------------------------------------------- the coordinate range (issue 15)
+def test_coordinate_65535_fits_the_inferred_sensor(tmp_path):
+    """Was: ValueError 'SensorGeometry.width=65536 does not fit uint16 coordinates'."""
+    f = tmp_path / "e.txt"
+    f.write_text("1 65535 2 1\n2 3 65535 0\n")
+    for reader in (lambda: read_events(f), lambda: TextReader(f).read_all()):
+        ea = reader()
+        assert ea.geometry == SensorGeometry(65536, 65536)
+    assert TextReader(f).geometry == SensorGeometry(65536, 65536)  # the separate scan
+    assert len(read_events(f, width=65536, height=65536)) == 2
+    with pytest.raises(EventFormatError, match="outside the 65535x65536 sensor"):
+        read_events(f, width=65535, height=65536)
+    out = tmp_path / "o.txt"
+    write_events(out, read_events(f))
+    assert read_events(out).geometry == SensorGeometry(65536, 65536)  # the evslip comment

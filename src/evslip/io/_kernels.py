@@ -18,12 +18,12 @@ LINE_DONE = 4   # one line done (``one_line=True``)
 
 ERR_NUMBER = 1       # a field is not a decimal number
 ERR_FIELDS = 2       # not exactly four fields on the line
-ERR_LONG_LINE = 3    # a line longer than max_line bytes (binary data read as text?)
+ERR_LONG_LINE = 3    # a line of more than max_line bytes before its '\n' (binary data?)
 ERR_UNSORTED = 4     # t smaller than the previous event's (on_unsorted="error")
 ERR_OUTSIDE = 5      # x or y outside the sensor
 ERR_COORD = 6        # x or y not an integer in 0..65535
 ERR_POLARITY = 7     # p not one of -1, 0, 1
-ERR_OVERFLOW = 8     # t does not fit int64 microseconds
+ERR_OVERFLOW = 8     # t (rounded to the microsecond) does not fit int64
 ERR_FRACTION = 9     # a fractional time in a file whose unit was taken as integer microseconds
 
 #: ``check_mode`` values.
@@ -31,7 +31,6 @@ CHECK_ERROR = 0   # unsorted -> ERR_UNSORTED
 CHECK_DROP = 1    # unsorted events are dropped and counted
 CHECK_NONE = 2    # no order check (the geometry scan)
 
-_POW10 = np.array([10 ** k for k in range(19)], dtype=np.int64)
 _INT64_MAX = np.int64(9223372036854775807)
 
 
@@ -73,6 +72,74 @@ def _emit(out_t, out_x, out_y, out_p, n_out, t, x, y, p):
     return n_out + 1
 
 
+@njit(cache=True, inline="always")
+def _digit(buf, k, n_int, int_start, frac_start):
+    """Digit ``k`` of the digit string made of ``buf[int_start:]`` (``n_int`` digits) then
+    ``buf[frac_start:]``."""
+    return np.int64(buf[int_start + k] - 48) if k < n_int else np.int64(
+        buf[frac_start + k - n_int] - 48)
+
+
+_POW10 = np.array([10 ** k for k in range(19)], dtype=np.int64)
+
+
+@njit(cache=True, inline="always")
+def _split_small(mant, scale):
+    """:func:`_split_digits` of the number ``mant * 10**scale``, ``0 <= mant < 10**18``."""
+    if mant == 0:
+        return np.int64(0), False, -1, True
+    if scale >= 0:
+        if scale > 18 or mant > _INT64_MAX // _POW10[scale]:
+            return np.int64(0), True, -1, True
+        return mant * _POW10[scale], False, -1, True
+    if scale < -18:  # below 10**18 / 10**19 < 1/10
+        return np.int64(0), False, -1, False
+    d = _POW10[-scale]
+    q = mant // d
+    r = mant - q * d
+    half = 0 if 2 * r == d else (1 if 2 * r > d else -1)
+    return q, False, half, r == 0
+
+
+@njit(cache=True)
+def _split_digits(buf, int_start, int_end, frac_start, frac_end, scale):
+    """The number written ``buf[int_start:int_end]`` ``.`` ``buf[frac_start:frac_end]``, times
+    ``10**scale``, split exactly (any number of digits, no float): ``(integer part, overflow,
+    half, exact)``. ``overflow``: the integer part does not fit int64 (it is then
+    meaningless); ``half``: -1, 0 or 1 as the fraction is below, at or above one half;
+    ``exact``: the fraction is zero."""
+    n_int = int_end - int_start
+    n = n_int + frac_end - frac_start
+    shift = n_int + scale  # how many of the digits make the integer part
+    v = np.int64(0)
+    overflow = False
+    top = min(shift, n)
+    for k in range(max(top, 0)):
+        d = _digit(buf, k, n_int, int_start, frac_start)
+        if v > (_INT64_MAX - d) // 10:
+            overflow = True
+            break
+        v = v * 10 + d
+    if not overflow and v != 0:
+        for _ in range(max(shift - n, 0)):
+            if v > _INT64_MAX // 10:
+                overflow = True
+                break
+            v *= 10
+    rdig = np.int64(0)  # the first digit of the fraction
+    sticky = False      # any nonzero digit after it
+    first_after = shift if shift >= 0 else 0
+    if 0 <= shift < n:
+        rdig = _digit(buf, shift, n_int, int_start, frac_start)
+        first_after = shift + 1
+    for k in range(first_after, n):
+        if _digit(buf, k, n_int, int_start, frac_start) != 0:
+            sticky = True
+            break
+    half = 1 if rdig > 5 or (rdig == 5 and sticky) else (0 if rdig == 5 else -1)
+    return v, overflow, half, rdig == 0 and not sticky
+
+
 @njit(cache=True)
 def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode, has_last,
                last_t, width, height, out_t, out_x, out_y, out_p, n_out, max_line, one_line):
@@ -99,10 +166,14 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
     out_t, out_x, out_y, out_p : arrays
         Output (may be strided field views of a structured array); filled from ``n_out``.
     max_line : int
-        Longest accepted line in bytes.
+        Longest accepted line: its bytes before the ``\n``.
     one_line : bool
         Return ``LINE_DONE`` after one line (event, comment or blank): the fast path
         :func:`parse_text_fast` hands single lines over this way.
+
+    Times are computed from their decimal digits, exactly whatever their number (a value that
+    does not fit int64 microseconds is ``ERR_OVERFLOW``, never wrapped or shortened), and
+    rounded to the nearest microsecond, halves upward (``floor(t + 1/2)``, monotonic).
 
     Returns
     -------
@@ -132,7 +203,11 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
                 return ERROR, line_start, n_out, has_last, last_t, dropped, ERR_LONG_LINE, line_start
             return NEED_MORE, line_start, n_out, has_last, last_t, dropped, 0, 0
         c = buf[j]
+        # a line's length is its bytes before the '\n' (a '\r' counts): the same measure as
+        # the carried-over part of a line at the end of a block, so chunking never matters
         if c == 10 or c == 13:
+            if (j + 1 if c == 13 else j) - line_start > max_line:
+                return ERROR, line_start, n_out, has_last, last_t, dropped, ERR_LONG_LINE, line_start
             pos = j + 1
             continue
         if c == 35 or c == 37:  # '#' or '%': a comment line
@@ -144,6 +219,8 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
                     return (ERROR, line_start, n_out, has_last, last_t, dropped, ERR_LONG_LINE,
                             line_start)
                 return NEED_MORE, line_start, n_out, has_last, last_t, dropped, 0, 0
+            if k - line_start > max_line:
+                return ERROR, line_start, n_out, has_last, last_t, dropped, ERR_LONG_LINE, line_start
             pos = k + 1 if k < end else end
             continue
         # ---- four numeric fields
@@ -173,38 +250,39 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
                 j += 1
             elif buf[j] == 43:  # '+'
                 j += 1
+            # the digits before and after the point, kept as positions in buf: the value is
+            # computed from them exactly (any number of digits), not through a float
+            # (the usual numbers, up to 18 significant digits, are also summed up on the way)
             mant = np.int64(0)
-            ndig = 0
-            exp10 = 0
-            any_digit = False
-            lost = False  # nonzero digits beyond 18 significant ones were dropped
-            frac = False
+            nsig = 0
+            int_start = j
             while j < end and 48 <= buf[j] <= 57:
-                d = buf[j] - 48
-                any_digit = True
-                if ndig < 18:
-                    mant = mant * 10 + d
-                    if mant > 0:
-                        ndig += 1
+                if nsig < 18:
+                    mant = mant * 10 + (buf[j] - 48)
+                    if mant != 0:
+                        nsig += 1
                 else:
-                    exp10 += 1
-                    if d != 0:
-                        lost = True
+                    nsig = 19
                 j += 1
+            int_end = j
+            frac_start = j
+            frac_end = j
+            frac = False
             if j < end and buf[j] == 46:  # '.'
                 frac = True
                 j += 1
+                frac_start = j
                 while j < end and 48 <= buf[j] <= 57:
-                    d = buf[j] - 48
-                    any_digit = True
-                    if ndig < 18:
-                        mant = mant * 10 + d
-                        if mant > 0:
-                            ndig += 1
-                        exp10 -= 1
-                    elif d != 0:
-                        lost = True
+                    if nsig < 18:
+                        mant = mant * 10 + (buf[j] - 48)
+                        if mant != 0:
+                            nsig += 1
+                    else:
+                        nsig = 19
                     j += 1
+                frac_end = j
+            any_digit = int_end > int_start or frac_end > frac_start
+            exp10 = 0
             if any_digit and j < end and (buf[j] == 101 or buf[j] == 69):  # 'e' / 'E'
                 frac = True
                 j += 1
@@ -221,7 +299,7 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
                     j += 1
                 if edig == 0:
                     any_digit = False
-                exp10 += -e if eneg else e
+                exp10 = -e if eneg else e
             if j >= end and not final:
                 incomplete = True
                 break
@@ -235,60 +313,39 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
                 err_at = j
                 break
             frac_seen[f] = frac
-            if f == roles[0]:
-                # time: value * 10**(exp10 + unit_exp) microseconds, floored
-                scale = exp10 + unit_exp
-                v = np.int64(0)
-                if mant == 0:
-                    if lost and neg:
-                        v = np.int64(-1)
-                elif scale >= 0:
-                    if scale > 18 or mant > _INT64_MAX // _POW10[scale]:
-                        err = ERR_OVERFLOW
-                        err_at = line_start
-                        break
-                    v = mant * _POW10[scale]
-                    if neg:
-                        v = -v
-                        if lost:
-                            v -= 1
-                else:
-                    rem = np.int64(0)
-                    if -scale > 18:
-                        v = np.int64(0)
-                        rem = mant
-                    else:
-                        v = mant // _POW10[-scale]
-                        rem = mant - v * _POW10[-scale]
-                    if neg:
-                        v = -v
-                        if rem != 0 or lost:
-                            v -= 1
-                vals[f] = v
+            is_time = f == roles[0]
+            scale = exp10 + (unit_exp if is_time else 0)
+            if nsig <= 18:
+                mag, overflow, half, exact = _split_small(mant, scale - (frac_end - frac_start))
             else:
-                # an integer field: x, y or p
-                if lost:
-                    err = ERR_COORD if f != roles[3] else ERR_POLARITY
+                mag, overflow, half, exact = _split_digits(buf, int_start, int_end, frac_start,
+                                                           frac_end, scale)
+            if is_time:
+                # time: the digits * 10**(exp10 + unit_exp) microseconds, rounded to the nearest
+                # microsecond, halves upward: floor(value + 1/2)
+                v = mag
+                if not neg:
+                    if half >= 0:
+                        if v == _INT64_MAX:
+                            overflow = True
+                        v += 1
+                elif half > 0:
+                    v = -v - 1
+                else:
+                    v = -v
+                if overflow:
+                    err = ERR_OVERFLOW
                     err_at = line_start
                     break
-                v = np.int64(0)
-                if mant != 0:
-                    if exp10 >= 0:
-                        if exp10 > 5 or mant > 100000:
-                            v = np.int64(1 << 20)  # too large for any field: caught below
-                        else:
-                            v = mant * _POW10[exp10]
-                    else:
-                        if -exp10 > 18:
-                            v = np.int64(-(1 << 40))  # a nonzero fraction: not an integer
-                        else:
-                            q = mant // _POW10[-exp10]
-                            if q * _POW10[-exp10] != mant:
-                                v = np.int64(-(1 << 40))
-                            else:
-                                v = q
-                    if neg and v != -(1 << 40):
-                        v = -v
+                vals[f] = v
+            else:
+                # an integer field: x, y or p (no fraction; too large ones are caught below)
+                if overflow or mag > (1 << 20):
+                    v = np.int64(1 << 20)
+                elif not exact:
+                    v = np.int64(-(1 << 40))  # a nonzero fraction: not an integer
+                else:
+                    v = -mag if neg else mag
                 vals[f] = v
         if incomplete:
             if end - line_start > max_line:
@@ -308,6 +365,25 @@ def parse_text(buf, pos, end, final, roles, unit_exp, int_time_only, check_mode,
             else:
                 err = ERR_FIELDS
                 err_at = k
+            if err == 0:
+                stop = end if k >= end else (k + 1 if buf[k] == 13 else k)
+                if stop - line_start > max_line:
+                    err = ERR_LONG_LINE
+                    err_at = line_start
+        if err != 0 and err != ERR_LONG_LINE:
+            # a long line is reported as such whatever else is wrong in it (and wherever the
+            # block ends): find its end first
+            k = j
+            while k < end and buf[k] != 10:
+                k += 1
+            if k >= end and not final:
+                if end - line_start > max_line:
+                    return (ERROR, line_start, n_out, has_last, last_t, dropped, ERR_LONG_LINE,
+                            line_start)
+                return NEED_MORE, line_start, n_out, has_last, last_t, dropped, 0, 0
+            if k - line_start > max_line:
+                err = ERR_LONG_LINE
+                err_at = line_start
         if err != 0:
             return ERROR, line_start, n_out, has_last, last_t, dropped, err, err_at
         t = vals[roles[0]]
@@ -425,8 +501,10 @@ def parse_text_fast(buf, pos, end, seconds, check_mode, has_last, last_t, width,
                 nd += 1
                 j += 1
             if f == 0 and seconds:
+                # six digits of microseconds, rounded by the seventh: floor(t + 1/2) for t >= 0
                 frac = np.int64(0)
                 fd = 0
+                up = 0
                 if j < end and buf[j] == 46:
                     j += 1
                     while j < end:
@@ -435,12 +513,16 @@ def parse_text_fast(buf, pos, end, seconds, check_mode, has_last, last_t, width,
                             break
                         if fd < 6:
                             frac = frac * 10 + (c - 48)
-                            fd += 1
+                        elif fd == 6:
+                            up = 1 if c >= 53 else 0
+                        elif fd > 40:
+                            return SLOW_LINE, pos, n_out, has_last, last_t, dropped  # long lines
+                        fd += 1
                         j += 1
                 while fd < 6:
                     frac *= 10
                     fd += 1
-                v = v * 1000000 + frac
+                v = v * 1000000 + frac + up
             if j >= end or (f == 2 and j + 1 >= end):
                 return NEED_MORE, pos, n_out, has_last, last_t, dropped
             if nd == 0 or nd > (12 if f == 0 else 5) or not _is_fast_sep(buf[j]):

@@ -3,9 +3,12 @@
 Reading is streaming: the file is read in blocks of bytes, a numba kernel
 (:func:`evslip.io._kernels.parse_text`) parses the complete lines of each block into the event
 array, and the incomplete last line is carried over to the next block, so neither the block
-size nor ``chunk_size`` changes the events. Times in seconds are turned into integer
-microseconds from their decimal digits (floored), never through a float, so
-``43.499039001`` is exactly ``43499039`` us.
+size nor ``chunk_size`` changes the events. Times are turned into integer microseconds from
+their decimal digits, never through a float, and rounded to the nearest microsecond (halves
+upward): ``43.499039001`` s is ``43499039`` us and the Event Camera Dataset's
+``49.007117999`` (49 007 118 us plus float noise in its conversion to seconds) is ``49007118``
+us. Every digit counts: a time that does not fit int64 microseconds is an error, never
+wrapped or shortened.
 
 Accepted: separators space, tab, comma or semicolon (blanks around them are ignored); lines
 ending in ``\\n`` or ``\\r\\n``; blank lines and comment lines starting with ``#`` or ``%``
@@ -168,6 +171,10 @@ class TextReader(EventStream):
             stop = len(head) if nl < 0 else nl + 1
             if nl < 0 and len(head) == _PROLOGUE_BYTES:
                 break
+            if (nl if nl >= 0 else len(head)) - pos > MAX_LINE_BYTES:
+                line_no = head.count(b"\n", 0, pos) + 1
+                raise EventFormatError(f"line {line_no}: {_ERRORS[K.ERR_LONG_LINE]}",
+                                       path=self.path, offset=pos)
             line = head[pos:stop].strip()
             if not line:
                 pass
