@@ -128,3 +128,88 @@ def test_convert_to_hdf5_in_a_missing_folder_names_the_output(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"error: cannot create {dst}: No such file or directory")
     assert ".part" not in err and "Traceback" not in err
+
+
+# ---------------------------------------------------------------- issue 15 through the CLI
+def _evslip_h5(path, **columns):
+    import h5py
+
+    cols = {"t": np.array([1, 2, 3], np.int64), "x": np.array([1, 2, 3], np.uint16),
+            "y": np.array([1, 2, 3], np.uint16), "p": np.array([1, 0, 1], np.int8)}
+    cols.update(columns)
+    with h5py.File(path, "w") as h:
+        h.attrs.update(format="evslip-events", version=1, width=240, height=180)
+        g = h.create_group("events")
+        for r, c in cols.items():
+            g[r] = c
+    return path
+
+
+def _one_error_line(err: str, match: str) -> None:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and match in lines[0], err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda p: _evslip_h5(p, x=np.array([1, 65636, 3], np.int64)),
+     "dataset /events/x: event 1: x=65636 is not an integer in 0..65535"),
+    (lambda p: _evslip_h5(p, t=np.array([1.0, 2.5, 3.0])),
+     "dataset /events/t: event 1: t=2.5 is not an integral number of microseconds"),
+    (lambda p: _evslip_h5(p, p=np.array([1, 257, 1], np.int64)),
+     "dataset /events/p: event 1: polarity 257"),
+    (lambda p: _evslip_h5(p, t=np.array([b"1", b"2", b"3"])),
+     "dataset /events/t has dtype |S1 (byte string)"),
+    (lambda p: _evslip_h5(p, t=np.zeros(3, dtype=[("a", "<i8"), ("b", "<i8")])),
+     "dataset /events/t has dtype"),
+], ids=["x-wrapped", "t-fraction", "p-257", "t-string", "t-compound"])
+def test_info_and_convert_refuse_hdf5_values_a_cast_would_change(tmp_path, capsys, make, match):
+    src = make(tmp_path / "bad.h5")
+    for argv in (["info", str(src)], ["convert", str(src), str(tmp_path / "out.npy")]):
+        assert main(argv) == 2
+        _one_error_line(capsys.readouterr().err, match)
+    assert not (tmp_path / "out.npy").exists()
+
+
+def test_coordinate_65535_through_the_cli(tmp_path, capsys):
+    src = tmp_path / "edge.txt"
+    src.write_text("1 65535 2 1\n2 3 4 0\n")
+    assert main(["info", str(src), "--json"]) == 0  # was a ValueError traceback
+    info = json.loads(capsys.readouterr().out)
+    assert (info["width"], info["height"]) == (65536, 5)
+    assert main(["info", str(src), "--width", "65536", "--height", "180", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["width"] == 65536
+    assert main(["info", str(src), "--width", "65535", "--height", "180"]) == 2
+    _one_error_line(capsys.readouterr().err, "outside the 65535x180 sensor")
+    assert main(["convert", str(src), str(tmp_path / "edge.h5")]) == 0
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "edge.h5"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["width"] == 65536
+
+
+def test_text_times_through_the_cli(tmp_path, capsys):
+    src = tmp_path / "t.txt"
+    src.write_text("49.007117999 1 2 1\n9223372036854.775807 3 4 0\n")
+    assert main(["info", str(src), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert (info["t_start_us"], info["t_end_us"]) == (49007118, 2**63 - 1)
+    src.write_text("1 1 2 1\n9223372036854775808 3 4 0\n")  # was read as ...800
+    assert main(["info", str(src)]) == 2
+    _one_error_line(capsys.readouterr().err, "line 2: the timestamp does not fit int64")
+    src.write_text("1 1 2 1\n#" + "x" * 5000 + "\n2 3 4 0\n")  # was accepted
+    assert main(["convert", str(src), str(tmp_path / "o.npy")]) == 2
+    _one_error_line(capsys.readouterr().err, "line 2: a line longer than 4096 bytes")
+    assert not (tmp_path / "o.npy").exists()
+
+
+def test_a_refused_hdf5_in_a_real_process_is_one_line(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = _evslip_h5(tmp_path / "bad.h5", x=np.array([1.0, np.nan, 3.0]))
+    exe = Path(sys.executable).with_name("evslip")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "evslip"]
+    run = subprocess.run([*cmd, "info", str(src)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2
+    _one_error_line(run.stderr, "dataset /events/x: event 1: x=nan is not an integer")
