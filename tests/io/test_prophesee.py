@@ -290,3 +290,34 @@ def test_decoder_option(shared_data, tmp_path):
         open_raw(shared_data / "prophesee" / "evt3_sample.raw", decoder="rust")
     with pytest.raises(ConfigError, match="EVT 3.0"):
         open_raw(shared_data / "prophesee" / "evt2_sample.raw", decoder="evt3")
+
+
+# ---------------------------------------------------------------- issue 15, item 10
+@pytest.mark.parametrize("decoder", ["evslip", "evt3"])
+def test_a_raw_file_without_events_is_an_error(tmp_path, capsys, decoder):
+    """Was: 0 events, and `evslip convert` wrote a file evslip then refused."""
+    from evslip.cli.main import main
+
+    if decoder == "evt3" and evt3_package() is None:
+        pytest.skip("the optional evt3 package is not installed")
+    header = b"% evt 3.0\n% geometry 64x48\n% end\n"
+    for words, match in (([], r"no events$"),
+                         ([0x8001, 0x6002, 0xA001, 0xA000], r"no events \(the data holds 2 "
+                                                            r"trigger\(s\)"),
+                         ([0x0009, 0x2805], r"no events \(the data holds 0 trigger\(s\) and 1 "
+                                            "event")):
+        p = _raw_file(tmp_path, header, words)
+        with pytest.raises(EventFormatError, match=match):
+            open_raw(p, decoder=decoder).read_all()
+    out = tmp_path / "out.npz"
+    assert main(["convert", str(p), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "no events" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_a_dat_file_without_events_is_an_error(tmp_path):
+    p = _dat(tmp_path, [], [], [], [])
+    with pytest.raises(EventFormatError, match="no events"):
+        open_dat(p).read_all()
+    assert len(open_dat(_dat(tmp_path, [5], [1], [2], [1], name="one.dat")).read_all()) == 1

@@ -595,3 +595,91 @@ def test_batches_of_messages_cut_anywhere(bags, events, monkeypatch, kind):
         chunks = list(open_bag(bags[kind], chunk_size=size))
         assert all(len(c) == size for c in chunks[:-1])
         np.testing.assert_array_equal(np.concatenate(chunks), events)
+
+
+# --------------------------------------------------------------------------- issue 15, item 10
+def _db3_variant(src: Path, dst: Path, sql: str) -> Path:
+    import sqlite3
+
+    shutil.copytree(src, dst)
+    con = sqlite3.connect(next(dst.glob("*.db3")))
+    con.executescript(sql)
+    con.commit()
+    con.close()
+    return dst
+
+
+@pytest.mark.parametrize("cell,shown", [("'not bytes'", "str ('not bytes')"), ("5", "int ('5')")])
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_db3_message_cell_that_is_not_a_blob_names_the_message(tmp_path, bags, cell, shown,
+                                                                 fast):
+    """Was: TypeError: memoryview: a bytes-like object is required, not 'str'."""
+    dst = _db3_variant(bags["sqlite3"], tmp_path / "bad",
+                       f"UPDATE messages SET data = {cell} WHERE id = (SELECT id FROM messages "
+                       "WHERE topic_id = (SELECT id FROM topics WHERE name = '/dvs/events') "
+                       "ORDER BY timestamp LIMIT 1 OFFSET 2);")
+    for target in (dst, next(dst.glob("*.db3"))):
+        with pytest.raises(EventFormatError, match=f"stored as {re_escape(shown)}, not as bytes"
+                           ) as info:
+            open_bag(target, fast=fast).read_all()
+        assert info.value.message_index == 2  # the third message of the topic
+
+
+def re_escape(text: str) -> str:
+    import re
+
+    return re.escape(text)
+
+
+def test_a_db3_message_whose_topic_id_names_no_topic_is_an_error(tmp_path, bags, events):
+    """Was: the message (1500 events here) was skipped without a word."""
+    dst = _db3_variant(bags["sqlite3"], tmp_path / "orphan",
+                       "UPDATE messages SET topic_id = 99 WHERE id = 2;")
+    for target in (dst, next(dst.glob("*.db3"))):
+        with pytest.raises(EventFormatError, match=r"1 message\(s\) of .*\.db3 have a topic_id "
+                                                   r"\(99\) that names no topic"):
+            open_bag(target)
+        with pytest.raises(EventFormatError, match="names no topic"):
+            read_wrench(target)
+    assert len(open_bag(bags["sqlite3"]).read_all()) == len(events)  # the intact bag reads
+
+
+@pytest.mark.parametrize("kw", [dict(ros_version=1), dict(ros_version=2),
+                                dict(ros_version=2, storage="mcap")])
+def test_a_bag_without_events_is_an_error_like_every_empty_recording(tmp_path, kw, capsys):
+    """Was: 0 events, and `evslip convert` wrote a file that evslip then refused."""
+    from evslip.cli.main import main
+
+    path = tmp_path / ("e.bag" if kw["ros_version"] == 1 else "e")
+    write_bag(path, [np.zeros(0, EVENT_DTYPE)], GEOM, **kw)
+    with pytest.raises(EventFormatError, match="no events: topic '/dvs/events' has no messages"):
+        open_bag(path)
+    with pytest.raises(EventFormatError, match="no events: topic '/dvs/events' has 0 message"):
+        open_bag(path, geometry=GEOM).read_all()
+    with pytest.raises(EventFormatError, match="no events"):
+        list(open_bag(path, geometry=GEOM))
+    out = tmp_path / "out.h5"
+    assert main(["convert", str(path), str(out), "--width", "240", "--height", "180"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "no events" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_an_event_packet_topic_of_triggers_only_is_an_error(tmp_path):
+    """EventPacket messages whose EVT3 words hold no CD event: 'no events', with the count."""
+    from rosbags.rosbag1 import Writer
+
+    words = np.array([0x8000 | 1, 0x6000 | 5, 0xA000 | 1, 0xA000 | 0], dtype="<u2").tobytes()
+    store = typestore(1)
+    Msg = store.types[EVENT_PACKET]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    path = tmp_path / "trig.bag"
+    with Writer(path) as w:
+        conn = w.add_connection("/ev", EVENT_PACKET, typestore=store)
+        msg = Msg(header=Header(seq=0, stamp=Time(sec=1, nanosec=0), frame_id="c"), height=480,
+                  width=640, seq=0, time_base=0, encoding="evt3", is_bigendian=False,
+                  events=np.frombuffer(words, np.uint8))
+        w.write(conn, 1, store.serialize_ros1(msg, EVENT_PACKET))
+    with pytest.raises(EventFormatError, match=r"no events: .*1 message.*2 trigger\(s\)"):
+        open_bag(path).read_all()

@@ -227,9 +227,8 @@ class RawEventStream(EventStream):
             offset += len(data)
 
     def _chunks(self) -> Iterator[np.ndarray]:
-        if self.use_package:
-            return self._package_chunks()
-        return self._evslip_chunks()
+        chunks = self._package_chunks() if self.use_package else self._evslip_chunks()
+        return _at_least_one(chunks, self.path, lambda: self.decoder)
 
     def _evslip_chunks(self) -> Iterator[np.ndarray]:
         """evslip's kernel, decoding straight into the chunks."""
@@ -334,6 +333,22 @@ class RawEventStream(EventStream):
             "decoder='evslip'", path=self.path, offset=end_offset)
 
 
+def _at_least_one(chunks: Iterator[np.ndarray], path: str, decoder) -> Iterator[np.ndarray]:
+    """A recording without events is an error, as an empty file is for every reader (it would
+    be 0 events, and ``convert`` would write a file no reader takes)."""
+    n = 0
+    for chunk in chunks:
+        n += chunk.shape[0]
+        yield chunk
+    if n == 0:
+        dec = decoder()
+        extra = ""
+        if dec is not None and (dec.triggers or dec.skipped_before_time):
+            extra = (f" (the data holds {dec.triggers} trigger(s) and {dec.skipped_before_time} "
+                     "event(s) before the first time)")
+        raise EventFormatError(f"no events{extra}", path=path)
+
+
 class DatEventStream(EventStream):
     """Prophesee DAT file of CD events (see the module docstring)."""
 
@@ -387,6 +402,9 @@ class DatEventStream(EventStream):
         return self._geometry
 
     def _chunks(self) -> Iterator[np.ndarray]:
+        return _at_least_one(self._dat_chunks(), self.path, lambda: None)
+
+    def _dat_chunks(self) -> Iterator[np.ndarray]:
         self._state = state = K.new_state()  # S_HIGH_RAW: last raw t, S_LOOPS: 32-bit wraps
         g = self._geometry
         index = 0

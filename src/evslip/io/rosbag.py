@@ -151,9 +151,12 @@ class _Bag:
                 files = _storage_files(p)
                 self.readers = [Reader2(p)] if files is None else [Reader2(f) for f in files]
                 self.ros_version = 2
+                self.db3_files = [f for f in (files or sorted(p.glob("*.db3")))
+                                  if f.suffix.lower() == ".db3"]
             elif p.suffix.lower() in (".db3", ".mcap"):
                 self.readers = [Reader2(p)]
                 self.ros_version = 2
+                self.db3_files = [p] if p.suffix.lower() == ".db3" else []
             else:
                 self.readers = [Reader1(p)]
                 self.ros_version = 1
@@ -167,6 +170,8 @@ class _Bag:
             raise _bag_error(self.path, exc) from None
         self.connections = [c for r in self.readers for c in r.connections]
         self.format_name = f"rosbag{self.ros_version}"
+        if self.ros_version == 1:
+            self.db3_files = []
 
     def topics(self) -> list[dict[str, Any]]:
         out: dict[str, dict[str, Any]] = {}
@@ -197,17 +202,49 @@ class _Bag:
         return [c for c in self.connections if c.topic == names[0]]
 
     def messages(self, conns: list[Any]) -> Iterator[tuple[Any, int, bytes]]:
+        """``(connection, bag time ns, serialized bytes)`` of the messages of ``conns``, in
+        bag-time order; the index of a message in the errors counts these messages."""
         gens = []
         for reader in self.readers:
             mine = [c for c in conns if c.owner is reader] if len(self.readers) > 1 else conns
             if mine:
                 gens.append(reader.messages(connections=mine))
         try:
-            yield from (gens[0] if len(gens) == 1 else heapq.merge(*gens, key=lambda m: m[1]))
+            merged = gens[0] if len(gens) == 1 else heapq.merge(*gens, key=lambda m: m[1])
+            for index, item in enumerate(merged):
+                if not isinstance(item[2], (bytes, bytearray, memoryview)):
+                    # a sqlite3 cell of another type (TEXT, INTEGER): rosbags passes it on
+                    raise EventFormatError(
+                        f"corrupt bag: the message is stored as {type(item[2]).__name__} "
+                        f"({str(item[2])[:40]!r}), not as bytes (a ROS 2 .db3 cell must be a "
+                        "BLOB)", path=self.path, message_index=index)
+                yield item
         except EvslipError:
             raise
         except Exception as exc:  # noqa: BLE001 - truncated chunks, bad compression, sqlite...
             raise _bag_error(self.path, exc, "corrupt bag") from None
+
+    def check_topic_ids(self) -> None:
+        """Refuse a ROS 2 .db3 with messages whose ``topic_id`` names no topic: rosbags reads
+        messages by topic and would skip them without a word. (One indexed query per file.)"""
+        import sqlite3
+
+        for db in self.db3_files:
+            try:
+                con = sqlite3.connect(f"{Path(db).resolve().as_uri()}?mode=ro", uri=True)
+                try:
+                    count, first = con.execute(
+                        "SELECT COUNT(*), MIN(topic_id) FROM messages WHERE topic_id NOT IN "
+                        "(SELECT id FROM topics)").fetchone()
+                finally:
+                    con.close()
+            except sqlite3.Error as exc:
+                raise _bag_error(self.path, exc, "corrupt bag") from None
+            if count:
+                raise EventFormatError(
+                    f"corrupt bag: {count} message(s) of {Path(db).name} have a topic_id "
+                    f"({first}{', ...' if count > 1 else ''}) that names no topic; they would "
+                    "be skipped", path=self.path)
 
     def close(self) -> None:
         self.stack.close()
@@ -449,6 +486,7 @@ class BagEventStream(EventStream):
         self.fast = bool(fast)
         bag = _Bag(path)
         try:
+            bag.check_topic_ids()
             self._topics = bag.topics()
             conns = bag.find(topic, EVENT_TYPES, "event")
             self.topic = conns[0].topic
@@ -491,8 +529,8 @@ class BagEventStream(EventStream):
                     f"the messages give the sensor size {width}x{height}; pass geometry= (or "
                     "width=, height=) to read them", path=self.path, message_index=index)
             return SensorGeometry(width, height)
-        raise EventFormatError(f"topic {self.topic!r} has no messages, so no sensor size; pass "
-                               "geometry= to read it as an empty stream", path=self.path)
+        raise EventFormatError(f"no events: topic {self.topic!r} has no messages",
+                               path=self.path)
 
     @property
     def geometry(self) -> SensorGeometry:
@@ -520,10 +558,29 @@ class BagEventStream(EventStream):
         from evslip.io.open import rechunk
 
         if self.msgtype == DVS_EVENT_ARRAY and self.fast:
-            return self._dvs_fast_chunks()
-        if self.msgtype == EVENT_PACKET:
-            return self._packet_chunks()
-        return rechunk(self._messages_events(), self.chunk_size)
+            chunks = self._dvs_fast_chunks()
+        elif self.msgtype == EVENT_PACKET:
+            chunks = self._packet_chunks()
+        else:
+            chunks = rechunk(self._messages_events(), self.chunk_size)
+        return self._at_least_one(chunks)
+
+    def _at_least_one(self, chunks: Iterator[np.ndarray]) -> Iterator[np.ndarray]:
+        """A topic without events is an error, as an empty file is for every reader (it would
+        be 0 events, and ``convert`` would write a file no reader takes)."""
+        n = 0
+        for chunk in chunks:
+            n += chunk.shape[0]
+            yield chunk
+        if n == 0:
+            count = next((d["count"] for d in self._topics if d["name"] == self.topic), 0)
+            extra = ""
+            dec = self.packet_decoder
+            if dec is not None and (dec.triggers or dec.skipped_before_time):
+                extra = (f"; its packets hold {dec.triggers} trigger(s) and "
+                         f"{dec.skipped_before_time} event(s) before the first time")
+            raise EventFormatError(f"no events: topic {self.topic!r} has {count} message(s) "
+                                   f"and no event in them{extra}", path=self.path)
 
     def _open_messages(self) -> tuple[_Bag, bool, Iterator[tuple[Any, int, bytes]]]:
         # the bag opened by __init__ serves the first pass only: two passes running at
@@ -818,6 +875,7 @@ def read_wrench(path: str | os.PathLike[str], topic: str | None = None) -> np.nd
     """
     bag = _Bag(path)
     try:
+        bag.check_topic_ids()
         conns = bag.find(topic, (WRENCH_STAMPED,), "WrenchStamped")
         store = typestore(bag.ros_version)
         rows = []
