@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -619,16 +620,10 @@ def test_a_db3_message_cell_that_is_not_a_blob_names_the_message(tmp_path, bags,
                        "WHERE topic_id = (SELECT id FROM topics WHERE name = '/dvs/events') "
                        "ORDER BY timestamp LIMIT 1 OFFSET 2);")
     for target in (dst, next(dst.glob("*.db3"))):
-        with pytest.raises(EventFormatError, match=f"stored as {re_escape(shown)}, not as bytes"
+        with pytest.raises(EventFormatError, match=f"stored as {re.escape(shown)}, not as bytes"
                            ) as info:
             open_bag(target, fast=fast).read_all()
         assert info.value.message_index == 2  # the third message of the topic
-
-
-def re_escape(text: str) -> str:
-    import re
-
-    return re.escape(text)
 
 
 def test_a_db3_message_whose_topic_id_names_no_topic_is_an_error(tmp_path, bags, events):
@@ -683,3 +678,38 @@ def test_an_event_packet_topic_of_triggers_only_is_an_error(tmp_path):
         w.write(conn, 1, store.serialize_ros1(msg, EVENT_PACKET))
     with pytest.raises(EventFormatError, match=r"no events: .*1 message.*2 trigger\(s\)"):
         open_bag(path).read_all()
+
+
+@pytest.mark.parametrize("ros_version", [1, 2])
+def test_decode_dvs_message_checks_what_the_bag_reader_checks(ros_version):
+    """The live decoder (ROS node, ROS 1 source) read a polarity byte 2 as ON and took
+    nanoseconds >= 1e9; the bag reader refuses both."""
+    from evslip.io.rosbag import decode_dvs_message
+
+    ev = synthetic_events(5, seed=2)
+    raw, _ = serialize_event_array(ev, GEOM, ros_version=ros_version)
+    back, _, _ = decode_dvs_message(raw, ros_version=ros_version)
+    np.testing.assert_array_equal(back, ev)
+    _, _, count, pos = (_cdr_layout(raw) if ros_version == 2 else _ros1_layout(raw))
+    assert count == 5
+    # event 3: the polarity byte (CDR: later events are 16 bytes apart, 2 bytes off alignment)
+    p_at = pos + (14 + 16 * 2 + 14 if ros_version == 2 else 13 * 3 + 12)
+    nsec_at = p_at - 4
+    for at, value, what in ((p_at, b"\x02", "polarity byte 2"),
+                            (nsec_at, (10**9).to_bytes(4, "little"), "nanoseconds 1000000000")):
+        bad = bytearray(raw)
+        bad[at:at + len(value)] = value
+        with pytest.raises(EventFormatError, match=f"event 3 has .*{what}|{what}"):
+            decode_dvs_message(bytes(bad), ros_version=ros_version)
+
+
+def _ros1_layout(raw):
+    from evslip.io.rosbag import _ros1_events_layout
+
+    return _ros1_events_layout(memoryview(raw), len(raw))
+
+
+def _cdr_layout(raw):
+    from evslip.io.rosbag import _cdr_events_layout
+
+    return _cdr_events_layout(memoryview(raw), len(raw))

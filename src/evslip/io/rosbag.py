@@ -323,7 +323,8 @@ def decode_dvs_message(raw: bytes | memoryview, *, ros_version: int = 1
     Raises
     ------
     EventFormatError
-        The bytes are shorter or longer than the message they announce, or not little-endian.
+        The bytes are shorter or longer than the message they announce, or not little-endian;
+        an event has nanoseconds >= 1e9 or a polarity byte other than 0 / 1 (as in bags).
 
     Examples
     --------
@@ -367,10 +368,18 @@ def decode_dvs_message(raw: bytes | memoryview, *, ros_version: int = 1
         i = 0
         for part in parts:
             j = i + part.shape[0]
+            # the checks of the bag reader's kernels: a polarity byte 2 is not ON
+            bad = np.flatnonzero((part["nsec"] >= 1_000_000_000) | (part["p"] > 1))
+            if bad.size:
+                k = int(bad[0])
+                raise EventFormatError(
+                    f"corrupt dvs_msgs/EventArray: event {i + k} has nanoseconds "
+                    f"{int(part['nsec'][k])} and polarity byte {int(part['p'][k])} (nanoseconds "
+                    "must be < 1e9, the polarity 0 or 1)")
             events["t"][i:j] = part["sec"].astype(np.int64) * 1_000_000 + part["nsec"] // 1000
             events["x"][i:j] = part["x"]
             events["y"][i:j] = part["y"]
-            events["p"][i:j] = part["p"] != 0
+            events["p"][i:j] = part["p"]
             i = j
     return events, int(width), int(height)
 
