@@ -21,7 +21,7 @@ ERR_FIELDS = 2       # not exactly four fields on the line
 ERR_LONG_LINE = 3    # a line of more than max_line bytes before its '\n' (binary data?)
 ERR_UNSORTED = 4     # t smaller than the previous event's (on_unsorted="error")
 ERR_OUTSIDE = 5      # x or y outside the sensor
-ERR_COORD = 6        # x or y not an integer in 0..65535
+ERR_COORD = 6        # x or y not an integer in 0..65535 (evslip.core.MAX_COORD)
 ERR_POLARITY = 7     # p not one of -1, 0, 1
 ERR_OVERFLOW = 8     # t (rounded to the microsecond) does not fit int64
 ERR_FRACTION = 9     # a fractional time in a file whose unit was taken as integer microseconds

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry
+from evslip.core import EVENT_DTYPE, MAX_COORD, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io import _kernels as K
 from evslip.io.open import (
@@ -61,7 +61,7 @@ _ERRORS = {
     K.ERR_NUMBER: "a field is not a decimal number",
     K.ERR_FIELDS: "expected exactly four fields 't x y p' on the line",
     K.ERR_LONG_LINE: f"a line longer than {MAX_LINE_BYTES} bytes: not a text event file?",
-    K.ERR_COORD: "x and y must be integers in 0..65535",
+    K.ERR_COORD: f"x and y must be integers in 0..{MAX_COORD}",
     K.ERR_POLARITY: "polarity must be 1 (ON) or 0 / -1 (OFF)",
     K.ERR_OVERFLOW: "the timestamp does not fit int64 microseconds",
     K.ERR_FRACTION: ("a fractional timestamp, but the first event had an integer one so the unit "
