@@ -132,9 +132,9 @@ class TextReader(EventStream):
     --------
     >>> import tempfile, pathlib
     >>> f = pathlib.Path(tempfile.mkdtemp()) / "ev.txt"
-    >>> _ = f.write_text("0.000001 3 4 1\\n0.0000025 5 6 0\\n")
-    >>> TextReader(f).read_all().events["t"].tolist()
-    [1, 2]
+    >>> _ = f.write_text("0.000001 3 4 1\\n0.0000025 5 6 0\\n49.007117999 7 8 1\\n")
+    >>> TextReader(f).read_all().events["t"].tolist()  # the nearest us, halves upward
+    [1, 3, 49007118]
     """
 
     format_name = "text"
