@@ -58,3 +58,32 @@ def test_report_holds_the_papers_numbers(all_quick):
     combined = (out / "report.html").read_text()
     assert all(f"<h2>{json.loads((out / n / 'results.json').read_text())['title']}" in combined
                for n in ("accuracy", "suppression"))
+
+
+def test_protocols_follow_the_paper(all_quick):
+    """Issue 14: the load tests are judged from the stationed hold (the whole task apart), and
+    the detectors are compared like for like."""
+    out, _ = all_quick
+    for name in ("accuracy", "accuracy-noise"):
+        res = json.loads((out / name / "results.json").read_text())
+        for trial in res["trials"]:
+            truth = trial["truth"]
+            assert truth["judge_from_phase"] == "stationed"
+            stationed = [p for p in truth["phases"] if p["name"] == "stationed"][0]
+            assert truth["judged_from_us"] == stationed["start_us"] > truth["sampling_us"][1]
+            for v in trial["variants"].values():
+                assert v["judged_from_us"] == stationed["start_us"]
+                assert v["whole_task"]["judged_from_us"] == truth["sampling_us"][1]
+                assert all(s >= stationed["start_us"] for s in v["episode_starts_us"])
+        ids = [t["id"] for t in res["tables"]]
+        assert ids == ["confusion", "outcomes", "whole_task"]
+        whole = res["tables"][2]
+        assert "Not the paper's protocol" in whole["caption"]
+    det = json.loads((out / "detectors" / "results.json").read_text())
+    assert [t["id"] for t in det["tables"]] == ["false_slips_corners", "false_slips_edges_corners"]
+    rows = {r[0] for t in det["tables"] for r in t["rows"]}
+    assert rows == {f"{d} {w} ms" for d in ("harris", "fast", "arcstar") for w in ("0.5", "10")}
+    keys = set(det["trials"][0]["variants"])
+    assert "feature-fast-500us" not in keys  # the combination that could never fire
+    assert {"corner-fast-500us", "feature-fast-edges_harris-500us",
+            "feature-harris-edges_harris-10000us"} <= keys
