@@ -505,8 +505,22 @@ ALL = ("accuracy", "accuracy-noise", "sampling-rate", "noise-levels", "features"
        "suppression")
 
 
-def _scenario_params(scenario: str, quick: bool, extra: Mapping[str, Any] | None = None) -> dict:
+#: Scenario parameters that give this project's protocols before issue 14 (vibration and LED
+#: started after sampling; the load test's weight fell 0.6-1.0 s after the lift; lowering went
+#: 20 mm into the table): ``run_experiment(..., scenario_params=BEFORE_ISSUE_14)`` on today's
+#: simulator separates what the protocols changed from what the physics changed.
+BEFORE_ISSUE_14: dict[str, dict[str, Any]] = {
+    "noise": {"noise_in_sampling": False},
+    "load": {"noise_in_sampling": False, "settled_drop": False},
+    "load-noise": {"noise_in_sampling": False, "settled_drop": False},
+    "manipulation": {"noise_in_sampling": False, "lower_overtravel_m": 0.02},
+}
+
+
+def _scenario_params(scenario: str, quick: bool, extra: Mapping[str, Any] | None = None,
+                     given: Mapping[str, Mapping[str, Any]] | None = None) -> dict:
     params = dict(extra or {})
+    params.update((given or {}).get(scenario, {}))
     if quick:  # quick wins: it also switches the LED of the illuminated conditions off
         params.update(QUICK_PARAMS.get(scenario, {}))
     return params
@@ -514,8 +528,12 @@ def _scenario_params(scenario: str, quick: bool, extra: Mapping[str, Any] | None
 
 def build_specs(exp: Experiment, *, trials: int | None = None, seed: int = 0,
                 quick: bool = False, variants: Sequence[dict] | None = None,
-                overrides: Mapping[int, Mapping[str, Any]] | None = None) -> list[TrialSpec]:
-    """The trials of ``exp``; ``overrides`` maps a trial index to parameter changes."""
+                overrides: Mapping[int, Mapping[str, Any]] | None = None,
+                scenario_params: Mapping[str, Mapping[str, Any]] | None = None,
+                ) -> list[TrialSpec]:
+    """The trials of ``exp``; ``overrides`` maps a trial index to parameter changes,
+    ``scenario_params`` a scenario name to parameters for every trial of it (e.g.
+    :data:`BEFORE_ISSUE_14`)."""
     n = exp.trials if trials is None else int(trials)
     if n < 1:
         raise ConfigError(f"--trials must be >= 1, got {n}")
@@ -528,7 +546,8 @@ def build_specs(exp: Experiment, *, trials: int | None = None, seed: int = 0,
         idx = 0
         for cond, cparams in exp.conditions:
             for i in range(n):
-                params = {"scenario_params": _scenario_params(exp.scenario, quick, cparams),
+                params = {"scenario_params": _scenario_params(exp.scenario, quick, cparams,
+                                                              scenario_params),
                           "edge_range": task.edge_range, "corner_range": task.corner_range,
                           "keep_series": i == 0, "condition": cond}
                 params.update(overrides.get(idx, {}))
@@ -538,7 +557,8 @@ def build_specs(exp: Experiment, *, trials: int | None = None, seed: int = 0,
         return specs
     for i in range(n):
         params = {"scenario": exp.scenario,
-                  "scenario_params": _scenario_params(exp.scenario, quick),
+                  "scenario_params": _scenario_params(exp.scenario, quick,
+                                                      given=scenario_params),
                   "variants": [dict(v) for v in (variants or exp.variants)],
                   "keep_series": i == 0, **exp.params}
         params.update(overrides.get(i, {}))
@@ -598,19 +618,26 @@ def run_experiment(name: str, *, trials: int | None = None, workers: int = 1,
                    scheduler: str | None = None, seed: int = 0, quick: bool = False,
                    out: str | None = None,
                    progress: Callable[[TrialOutcome, int, int], None] | None = None,
-                   overrides: Mapping[int, Mapping[str, Any]] | None = None) -> dict[str, dict]:
+                   overrides: Mapping[int, Mapping[str, Any]] | None = None,
+                   scenario_params: Mapping[str, Mapping[str, Any]] | None = None,
+                   ) -> dict[str, dict]:
     """Run experiment ``name`` (or ``all``); returns ``{experiment: results}``.
 
     With ``out`` each experiment writes ``out/<experiment>/`` (:mod:`evslip.experiments.output`)
-    and ``all`` also ``out/report.html``.
+    and ``all`` also ``out/report.html``. ``scenario_params`` maps a scenario name to
+    parameters of every trial of it (:data:`BEFORE_ISSUE_14`: the earlier protocols).
     """
+    for sc, given in (scenario_params or {}).items():
+        if not isinstance(given, Mapping):
+            raise ConfigError(f"scenario_params[{sc!r}] must be a mapping of parameters")
     names = ALL if name == "all" else (name,)
     for n in names:
         if n not in EXPERIMENTS:
             raise ConfigError(f"unknown experiment {n!r}; choose one of "
                               f"{', '.join([*EXPERIMENTS, 'all'])}")
     config = {"trials": trials, "workers": workers, "scheduler": scheduler, "seed": seed,
-              "quick": quick, "scenario_params_quick": QUICK_PARAMS if quick else None}
+              "quick": quick, "scenario_params_quick": QUICK_PARAMS if quick else None,
+              "scenario_params": {k: dict(v) for k, v in (scenario_params or {}).items()}}
     # Open-loop experiments on the same scenario share their simulated trials.
     groups: dict[str, list[Experiment]] = {}
     for n in names:
@@ -626,7 +653,7 @@ def run_experiment(name: str, *, trials: int | None = None, workers: int = 1,
                     variants.append(v)
         specs = build_specs(exps[0], trials=max(counts), seed=seed, quick=quick,
                             variants=variants if not exps[0].conditions else None,
-                            overrides=overrides)
+                            overrides=overrides, scenario_params=scenario_params)
         if len(exps) > 1:
             specs = [TrialSpec("+".join(e.name for e in exps), s.index, s.seed, s.func, s.params)
                      for s in specs]
