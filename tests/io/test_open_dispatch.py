@@ -109,25 +109,25 @@ def test_write_bag_dispatch(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["out.npy", "out.txt", "out.h5", "out.npz"])
-def test_a_folder_in_the_way_of_the_temporary_file_is_reported_and_kept(tmp_path, name):
-    # the writer cannot open ``target.part``: that error is reported, and the folder (not the
-    # writer's) stays
+def test_a_folder_named_like_a_temporary_is_neither_used_nor_removed(tmp_path, name):
+    # the writers' temporary is a new file in a new private folder: ``target.part`` (the old
+    # temporary's name) is someone else's, whatever it is, and stays as it was
     ev = make_events([1, 2], [3, 4], [5, 6], [1, 0])
     target = tmp_path / name
     (tmp_path / (name + ".part")).mkdir()
-    with pytest.raises(ConfigError, match=f"cannot create {target}"):
-        write_events(target, ev, geometry=DAVIS240C)
+    write_events(target, ev, geometry=DAVIS240C)
     assert (tmp_path / (name + ".part")).is_dir()
-    assert not target.exists()
+    np.testing.assert_array_equal(read_events(target).events, ev)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, name + ".part"])
 
 
 @pytest.mark.parametrize("name", ["out.npy", "out.txt", "out.npz", "out.h5"])
-def test_a_symlink_in_the_way_of_the_temporary_file_is_not_followed_nor_removed(tmp_path, name):
+def test_a_symlink_named_like_a_temporary_is_not_followed_nor_removed(tmp_path, name):
     ev = make_events([1, 2], [3, 4], [5, 6], [1, 0])
     victim = tmp_path / "victim.bin"
     victim.write_bytes(b"keep me")
     link = tmp_path / (name + ".part")
     link.symlink_to(victim)
-    with pytest.raises(ConfigError, match=f"cannot create {tmp_path / name}"):
-        write_events(tmp_path / name, ev, geometry=DAVIS240C)
+    write_events(tmp_path / name, ev, geometry=DAVIS240C)
     assert link.is_symlink() and victim.read_bytes() == b"keep me"
+    np.testing.assert_array_equal(read_events(tmp_path / name).events, ev)

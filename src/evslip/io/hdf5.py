@@ -39,11 +39,10 @@ from evslip.core import (
 )
 from evslip.core.columns import INT64_MAX, INT64_MIN
 from evslip.errors import ConfigError, EventFormatError
+from evslip.io.atomic import Output, close_h5, drop_h5, is_full
 from evslip.io.numpy_io import _ALIASES, _convert, _reader_options, column_error
 from evslip.io.open import (
     OrderGuard,
-    check_target,
-    remove_part,
     scan_geometry,
 )
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
@@ -448,8 +447,9 @@ def read_time_slice(path: str | os.PathLike[str], t_start_us: int | None, t_end_
 class Hdf5Writer:
     """Append event chunks to a new evslip-layout HDF5 file, building the time index as it goes.
 
-    The file is written as ``path + ".part"`` and renamed on :meth:`close`; an exception
-    inside a ``with`` block removes it. A file that cannot be created (missing folder, no
+    The file is written aside (:class:`evslip.io.atomic.Output`) and renamed to ``path`` on
+    :meth:`close`; an exception inside a ``with`` block removes it (a full disk is a
+    :class:`ConfigError` naming ``path``). A file that cannot be created (missing folder, no
     permission) is a :class:`ConfigError` naming ``path``.
 
     Parameters
@@ -477,16 +477,15 @@ class Hdf5Writer:
         if int(index_step_us) <= 0 or int(chunk_events) <= 0:
             raise ConfigError("index_step_us and chunk_events must be positive")
         self.path = os.fspath(path)
-        self._part = self.path + ".part"
         self.geometry = geometry
         self.step = int(index_step_us)
-        check_target(self.path)
-        if os.path.islink(self._part):  # not followed, as by open_part (h5py would)
-            raise ConfigError(f"cannot create {self.path}: {self._part} is a symbolic link")
+        # checks the target; h5py writes a new file in a private folder (evslip.io.atomic)
+        self._out = Output(self.path, kind="file")
         try:
-            self._f = h5py.File(self._part, "w")
+            self._f = h5py.File(self._out.path, "w")
         except OSError as exc:
-            # h5py's text names the temporary ``.part`` file; name the path the caller asked for.
+            self._out.discard()
+            # h5py's text names the temporary file; name the path the caller asked for.
             reason = os.strerror(exc.errno) if exc.errno else _h5_problem(exc)
             raise ConfigError(f"cannot create {self.path}: {reason}") from None
         f = self._f
@@ -543,16 +542,20 @@ class Hdf5Writer:
         """Finish the file and move it to its name."""
         if self._f is None:
             return
-        self._f.close()
-        self._f = None
-        os.replace(self._part, self.path)
+        f, self._f = self._f, None
+        try:
+            close_h5(f, self.path)  # a full disk: one ConfigError (and no HDF5 crash)
+        except BaseException:
+            self._out.discard()
+            raise
+        self._out.commit()
 
     def abort(self) -> None:
         """Drop the partial file."""
-        if self._f is not None:
-            self._f.close()
-            self._f = None
-        remove_part(self._part)
+        f, self._f = self._f, None
+        if f is not None:
+            drop_h5(f)  # nothing more is written (a full disk would crash HDF5 on close)
+        self._out.discard()
 
     def __enter__(self) -> Hdf5Writer:
         return self
@@ -562,6 +565,8 @@ class Hdf5Writer:
             self.close()
         else:
             self.abort()
+            if is_full(exc[0]):
+                raise self._out.error(exc[0]) from None
 
 
 def write_hdf5(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,

@@ -40,6 +40,7 @@ from evslip.io.open import (
     OrderGuard,
     cannot_create,
     check_on_unsorted,
+    commit_part,
     geometry_from_options,
     open_part,
     remove_part,
@@ -414,7 +415,6 @@ def write_npy(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     geometry; readers infer it (see ``docs/formats.md``) unless told.
     """
     target = os.fspath(path)
-    part = target + ".part"
     f = open_part(target)  # (before the try: a .part it could not open is not ours to remove)
     try:
         n = 0
@@ -425,9 +425,9 @@ def write_npy(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                 n += chunk.shape[0]
             f.seek(0)
             f.write(_npy_header(EVENT_DTYPE, n))
-        os.replace(part, target)
+        commit_part(f)
     finally:
-        remove_part(part)
+        remove_part(f)
 
 
 def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
@@ -443,7 +443,6 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                                   dir=os.path.dirname(os.path.abspath(target)))
     except OSError as exc:
         raise cannot_create(target, exc) from None
-    part = target + ".part"
     try:
         # first: a target that cannot be written fails at once
         archive = open_part(target)
@@ -474,10 +473,10 @@ def write_npz(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                 for name, value in (("width", geometry.width), ("height", geometry.height)):
                     arr = np.array(value, dtype=np.int64)
                     zf.writestr(name + ".npy", _small_npy(arr))
-        os.replace(part, target)
+        commit_part(archive)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
-        remove_part(part)
+        remove_part(archive)
 
 
 def _small_npy(arr: np.ndarray) -> bytes:

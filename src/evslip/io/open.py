@@ -13,15 +13,17 @@ sensor sizes, the geometry options and the ``on_unsorted`` state object.
 from __future__ import annotations
 
 import inspect
+import io
 import os
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 
 from evslip.core import DAVIS240C, DAVIS346, EVENT_DTYPE, EventArray, SensorGeometry, check_events
 from evslip.errors import ConfigError, EventFormatError
+from evslip.io import atomic as _atomic
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
 
 #: Format names returned by :func:`detect_format`.
@@ -372,10 +374,12 @@ def checked_chunks(chunks: Iterable[np.ndarray], geometry: SensorGeometry | None
                    path: str, *, caller: str = "write_events") -> Iterator[np.ndarray]:
     """Validate chunks on their way to a writer: dtype, global sort order, sensor bounds.
 
-    Empty chunks are skipped; ``caller`` names the function in the dtype error."""
+    Empty chunks are skipped; ``caller`` names the function in the dtype error. A Ctrl-C
+    deferred by :func:`evslip.io.atomic.deferred_interrupts` is raised here, between chunks."""
     last_t: int | None = None
     index = 0
     for chunk in chunks:
+        _atomic.check_interrupt()
         if not isinstance(chunk, np.ndarray) or chunk.dtype != EVENT_DTYPE:
             raise ConfigError(f"{caller}: chunks must be arrays of {EVENT_DTYPE}, got "
                               f"{getattr(chunk, 'dtype', type(chunk).__name__)}")
@@ -399,35 +403,64 @@ def cannot_create(target: str, exc: OSError) -> ConfigError:
 
 
 def check_target(target: str) -> None:
-    """Refuse a target that exists and is not a regular file (a device such as /dev/null, a
-    FIFO, a symbolic link): the writers rename their finished file over the target, which
-    would replace it with a regular file. A folder is left to the format (a ROS 2 bag is one)."""
-    if os.path.islink(target) or (os.path.exists(target) and not os.path.isdir(target)
-                                  and not os.path.isfile(target)):
-        what = "a symbolic link" if os.path.islink(target) else "not a regular file"
-        raise ConfigError(f"cannot write {target}: it is {what} (the finished file would "
-                          "replace it); write to a regular path")
+    """Refuse a target that exists and is not a regular file or a folder (a device such as
+    /dev/null, a FIFO, a socket) or is a symbolic link, without opening it: see
+    :func:`evslip.io.atomic.check_target`. A folder is left to the format (a ROS 2 bag is one)."""
+    _atomic.check_target(target, kind="any")
 
 
-def open_part(target: str) -> BinaryIO:
-    """Open ``target + ".part"`` for writing: the file a writer renames to ``target`` once
-    complete, so that a failed write never leaves a truncated ``target``. A symbolic link of
-    that name is not followed (the write would land in whatever it points to): it is an error,
-    as a folder is. Only after this returned is the ``.part`` the writer's to remove."""
-    check_target(target)
-    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0)
+class PartFile(io.BufferedWriter):
+    """The binary file a writer writes (from :func:`open_part`): a new file in a private folder
+    next to the target (:class:`evslip.io.atomic.Output`), renamed to the target by
+    :func:`commit_part` once complete. Leaving its ``with`` block on a full disk raises one
+    :class:`ConfigError` naming the target."""
+
+    output: _atomic.Output
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        try:
+            super().__exit__(exc_type, exc, tb)  # closes (flushes) the file
+        except OSError as err:
+            if exc_type is None:
+                raise self.output.error(err) from None
+        if exc_type is not None and _atomic.is_full(exc):
+            raise self.output.error(exc) from None
+
+
+def open_part(target: str) -> PartFile:
+    """Open a writer's temporary file for ``target`` (checked by :func:`check_target` first):
+    :func:`commit_part` renames it to ``target`` once complete and :func:`remove_part` drops
+    it after a failure, so that a failed write never leaves a truncated ``target``. The
+    temporary is a new file in a new private folder (no input can be it); nothing else is
+    opened, truncated or removed."""
+    out = _atomic.Output(target, kind="file")
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
     try:
-        fd = os.open(target + ".part", flags, 0o666)
+        fd = os.open(out.path, flags, 0o666)
     except OSError as exc:
+        out.discard()
         raise cannot_create(target, exc) from None
-    return os.fdopen(fd, "wb")
+    f = PartFile(io.FileIO(fd, "wb"))
+    f.output = out
+    return f
 
 
-def remove_part(part: str) -> None:
-    """Remove a writer's own temporary ``.part`` file (opened by :func:`open_part`) after a
-    failure; nothing once it was renamed."""
-    if os.path.isfile(part) and not os.path.islink(part):
-        os.unlink(part)
+def commit_part(part: PartFile) -> None:
+    """Close ``part`` (from :func:`open_part`), sync it and rename it to its target."""
+    if not part.closed:
+        with part:
+            pass
+    part.output.commit()
+
+
+def remove_part(part: PartFile) -> None:
+    """Drop a writer's temporary file (from :func:`open_part`) after a failure; nothing once
+    it was committed (idempotent)."""
+    try:
+        part.close()
+    except OSError:
+        pass
+    part.output.discard()
 
 
 def write_format(path: str | os.PathLike[str], fmt: str | None) -> str:
@@ -472,9 +505,24 @@ def write_events(path: str | os.PathLike[str], events: Any, *,
     Raises
     ------
     ConfigError
-        Unwritable target or bad options, or events breaking the invariants (unsorted,
-        outside the sensor).
+        Unwritable target (a symbolic link, a device, a FIFO; a full disk) or bad options,
+        or events breaking the invariants (unsorted, outside the sensor).
+
+    The file is written aside and renamed into place when complete (see
+    :mod:`evslip.io.atomic`): a failure, or a Ctrl-C (``KeyboardInterrupt``, raised between
+    chunks), leaves no output and an existing target untouched.
     """
+    with _atomic.deferred_interrupts():
+        try:
+            _write_events(path, events, geometry=geometry, format=format, **options)
+        except OSError as exc:  # a full disk under a writer's own temporaries (npz columns)
+            if _atomic.is_full(exc):
+                raise _atomic.output_error(os.fspath(path), exc) from None
+            raise
+
+
+def _write_events(path: str | os.PathLike[str], events: Any, *,
+                  geometry: SensorGeometry | None, format: str | None, **options: Any) -> None:
     check_target(os.fspath(path).rstrip("/") or os.fspath(path))
     fmt = write_format(path, format)
     chunks, geometry, _ = _source(events, geometry)

@@ -20,7 +20,6 @@ event before it happened.
 from __future__ import annotations
 
 import os
-import shutil
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ import numpy as np
 
 from evslip.core import SensorGeometry
 from evslip.errors import ConfigError
+from evslip.io.atomic import Output, is_full
 from evslip.io.open import checked_chunks
 from evslip.io.rosbag import DVS_EVENT_ARRAY, WRENCH_STAMPED, typestore
 
@@ -228,15 +228,11 @@ def write_bag(path: str | os.PathLike[str], chunks: Iterable[np.ndarray] | np.nd
             not isinstance(message_period_us, (int, np.integer)) or message_period_us <= 0):
         raise ConfigError(f"message_period_us must be a positive integer (us) or None, got "
                           f"{message_period_us!r}")
-    if target.exists():
+    if os.path.lexists(target) and not target.is_symlink():  # (a link: Output says so)
         if not overwrite:
             raise ConfigError(f"{target} exists already (pass overwrite=True to replace it)")
-        if target.is_dir():
-            if not (target / "metadata.yaml").exists():
-                raise ConfigError(f"{target} is a folder but not a ROS 2 bag; not replacing it")
-            shutil.rmtree(target)
-        else:
-            target.unlink()
+        if target.is_dir() and not (target / "metadata.yaml").exists():
+            raise ConfigError(f"{target} is a folder but not a ROS 2 bag; not replacing it")
     if wrench is not None:
         missing = [f for f in ("t", "fx", "fy", "fz", "tx", "ty", "tz")
                    if wrench.dtype.names is None or f not in wrench.dtype.names]
@@ -246,25 +242,28 @@ def write_bag(path: str | os.PathLike[str], chunks: Iterable[np.ndarray] | np.nd
     if isinstance(chunks, np.ndarray):
         chunks = [chunks]
 
-    store = typestore(ros_version)
-    if ros_version == 1:
-        writer: Any = Writer1(target)
-    else:
-        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        writer = Writer2(target, version=8, storage_plugin=plugin)
+    # Written in a private folder and renamed over the target once complete (the old bag
+    # stays until then); a symbolic link, a device or a FIFO is refused (evslip.io.atomic).
+    out = Output(target, kind="file" if ros_version == 1 else "any")
     try:
+        store = typestore(ros_version)
+        if ros_version == 1:
+            writer: Any = Writer1(Path(out.path))
+        else:
+            plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+            writer = Writer2(Path(out.path), version=8, storage_plugin=plugin)
         slices = message_slices(checked_chunks(chunks, geometry, str(target), caller="write_bag"),
                                 int(events_per_message),
                                 None if message_period_us is None else int(message_period_us))
         _write_all(writer, store, slices, geometry, ros_version, topic, frame_id, wrench,
                    wrench_topic)
-    except BaseException:
+    except BaseException as exc:
         # never leave a half-written bag behind that looks complete
-        if target.is_dir():
-            shutil.rmtree(target, ignore_errors=True)
-        elif target.exists():
-            target.unlink()
+        out.discard()
+        if is_full(exc):
+            raise out.error(exc) from None
         raise
+    out.commit()
 
 
 def _write_all(writer: Any, store: Any, slices: Iterable[tuple[np.ndarray, int]],

@@ -32,6 +32,7 @@ from evslip.errors import ConfigError, EventFormatError
 from evslip.io import _kernels as K
 from evslip.io.open import (
     check_on_unsorted,
+    commit_part,
     geometry_from_options,
     open_part,
     remove_part,
@@ -396,7 +397,7 @@ def write_text(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     Parameters
     ----------
     path:
-        Target; written to ``path + ".part"`` and renamed when complete.
+        Target; written aside and renamed when complete (:mod:`evslip.io.atomic`).
     chunks:
         Event arrays (``EVENT_DTYPE``) in time order.
     geometry:
@@ -417,7 +418,6 @@ def write_text(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
     if sep not in (" ", ",", "\t", ";"):
         raise ConfigError(f"sep={sep!r} must be a space, ',', tab or ';'")
     target = os.fspath(path)
-    part = target + ".part"
     f = open_part(target)  # (before the try: a .part it could not open is not ours to remove)
     try:
         with f:
@@ -435,6 +435,6 @@ def write_text(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                 n = K.format_text(chunk["t"], chunk["x"], chunk["y"], chunk["p"],
                                   time_unit == "s", ord(sep), out)
                 f.write(out[:n].tobytes())
-        os.replace(part, target)
+        commit_part(f)
     finally:
-        remove_part(part)
+        remove_part(f)
