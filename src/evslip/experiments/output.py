@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from evslip.io.atomic import atomic_open, write_text_file
 from evslip.viz import experiment_figures as figs
 from evslip.viz.report import Section, Table, write_report
 
@@ -44,7 +45,7 @@ def _clean(obj: Any) -> Any:
 
 
 def _write_csv(path: Path, header, rows) -> None:
-    with path.open("w", newline="", encoding="utf-8") as fh:
+    with atomic_open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for row in rows:
@@ -145,8 +146,8 @@ def write_experiment(res: dict, out: str | Path) -> Path:
     """Write ``out/<experiment>/`` (see the module docstring); returns the directory."""
     outdir = Path(out) / res["experiment"]
     outdir.mkdir(parents=True, exist_ok=True)
-    (outdir / "results.json").write_text(
-        json.dumps(_clean(res), indent=1, default=_json_default), encoding="utf-8")
+    write_text_file(outdir / "results.json",
+                    json.dumps(_clean(res), indent=1, default=_json_default))
     for t in res.get("tables", []):
         _write_csv(outdir / f"{t['id']}.csv", t["header"] + (["verdict"] if t.get("verdicts")
                                                              else []),

@@ -45,7 +45,7 @@ import numpy as np
 from evslip.detection.episodes import Episode
 from evslip.detection.windows import WindowCounts
 from evslip.errors import ConfigError, EventFormatError
-from evslip.io.open import check_target
+from evslip.io.atomic import Output, drop_h5, file_id, is_full, output_error
 from evslip.io.rosbag import WRENCH_DTYPE
 
 FORMAT = "evslip-runlog"
@@ -89,6 +89,11 @@ def _json(value: Any) -> str:
     return json.dumps(value, default=lambda o: o.item() if hasattr(o, "item") else str(o))
 
 
+def _write_failed(exc: BaseException) -> bool:
+    """A write of the log failed (a full disk; h5py raises OSError or RuntimeError)."""
+    return is_full(exc) or isinstance(exc, OSError)
+
+
 class RunLogWriter:
     """Appends the tables of a run to an HDF5 file (see the module docstring).
 
@@ -109,12 +114,38 @@ class RunLogWriter:
                  window_us: int = 0, flush_every_s: float = 0.5, buffer_rows: int = 8192
                  ) -> None:
         self.path = os.fspath(path)
-        check_target(self.path)
+        # Checked (never a symbolic link, a device, a FIFO) and created aside, then renamed
+        # into place once its tables exist; the log grows there (readable while it does).
         try:
-            self._file = h5py.File(self.path, "w")
-        except OSError as exc:  # a missing folder, no permission, the file open elsewhere
+            out = Output(self.path, kind="file")
+        except ConfigError as exc:
+            raise ConfigError(f"the run log: {exc}") from None
+        try:
+            self._file = h5py.File(out.path, "w")
+        except OSError as exc:  # no permission, ...
+            out.discard()
             raise ConfigError(f"cannot create the run log {self.path}: "
                               f"{exc.strerror or exc}") from None
+        try:
+            self._create(task, source, width, height, window_us)
+            self._file.flush()
+            out.commit()
+            self._id = file_id(self.path)
+        except BaseException as exc:
+            drop_h5(self._file)
+            out.discard()
+            if isinstance(exc, (OSError, RuntimeError)):  # a full disk
+                raise ConfigError(f"the run log: {out.error(exc)}") from None
+            raise
+        self._pending: dict[str, list[np.ndarray]] = {name: [] for name in TABLES}
+        self._pending_rows = 0
+        self._flush_every_s = float(flush_every_s)
+        self._buffer_rows = int(buffer_rows)
+        self._last_flush = time.monotonic()
+        self.closed = False
+
+    def _create(self, task: Mapping[str, Any] | None, source: Mapping[str, Any] | None,
+                width: int, height: int, window_us: int) -> None:
         attrs = self._file.attrs
         attrs["format"] = FORMAT
         attrs["version"] = VERSION
@@ -128,12 +159,6 @@ class RunLogWriter:
         for name, dtype in TABLES.items():
             self._file.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype,
                                       chunks=(max(1, min(4096, 65536 // dtype.itemsize)),))
-        self._pending: dict[str, list[np.ndarray]] = {name: [] for name in TABLES}
-        self._pending_rows = 0
-        self._flush_every_s = float(flush_every_s)
-        self._buffer_rows = int(buffer_rows)
-        self._last_flush = time.monotonic()
-        self.closed = False
 
     def append(self, table: str, rows: np.ndarray) -> None:
         """Queue rows (a structured array of the table's dtype, or one row as a tuple)."""
@@ -153,9 +178,19 @@ class RunLogWriter:
                                message.encode("utf-8", "replace")[:240]))
 
     def flush(self) -> None:
-        """Write every queued row and flush the file."""
+        """Write every queued row and flush the file. A full disk removes the log (HDF5 cannot
+        finish it) and is a :class:`ConfigError`."""
         if self.closed:
             return
+        try:
+            self._flush()
+        except BaseException as exc:
+            if not _write_failed(exc):
+                raise
+            self._drop()
+            raise ConfigError(f"the run log: {output_error(self.path, exc)}") from None
+
+    def _flush(self) -> None:
         for name, parts in self._pending.items():
             if not parts:
                 continue
@@ -164,6 +199,9 @@ class RunLogWriter:
             n = ds.shape[0]
             ds.resize((n + rows.size,))
             ds[n:] = rows
+            # written out now, while ``ds`` is held: a failed write (a full disk) raises here;
+            # in ``ds``'s deallocation it would be swallowed and leave HDF5 to crash later
+            ds.flush()
             parts.clear()
         self._pending_rows = 0
         self._file.flush()
@@ -173,12 +211,29 @@ class RunLogWriter:
         """Write the rest, the final status and the summary; close the file (idempotent)."""
         if self.closed:
             return
-        self.flush()
-        self._file.attrs["status"] = status
-        if summary is not None:
-            self._file.attrs["summary"] = _json(dict(summary))
-        self._file.close()
+        try:
+            self._flush()
+            self._file.attrs["status"] = status
+            if summary is not None:
+                self._file.attrs["summary"] = _json(dict(summary))
+            self._file.flush()
+        except BaseException as exc:
+            if not _write_failed(exc):
+                self.closed = True
+                self._file.close()
+                raise
+            self._drop()
+            raise ConfigError(f"the run log: {output_error(self.path, exc)}") from None
         self.closed = True
+        self._file.close()
+
+    def _drop(self) -> None:
+        """After a failed write (a full disk): close without writing more (HDF5 would crash)
+        and remove the log, which HDF5 could not finish, if it is still the file created."""
+        self.closed = True
+        drop_h5(self._file)
+        if file_id(self.path) == self._id:
+            os.unlink(self.path)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 
 from evslip.control.engine import FuzzyController, Variable  # noqa: E402
 from evslip.errors import ControlError  # noqa: E402
+from evslip.io.atomic import atomic_path  # noqa: E402
 
 
 def _memberships(ax, var: Variable, title: str) -> None:
@@ -92,6 +93,9 @@ def plot_control_surface(controller: FuzzyController,
                     ha="center", va="center", fontsize=8,
                     bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     if path is not None:
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(fig)
+        try:
+            with atomic_path(path) as part:  # checked, written aside, renamed when complete
+                fig.savefig(part, dpi=110, bbox_inches="tight")
+        finally:
+            plt.close(fig)
     return fig

@@ -23,14 +23,19 @@ matplotlib.use("Agg")  # files only; never needs a display
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from evslip.io.atomic import atomic_path  # noqa: E402
+
 _C = {"raw": "#444444", "edge": "#1f77b4", "corner": "#d62728", "ft": "#2ca02c",
       "slip": "#9467bd", "force": "#ff7f0e", "actual": "#8c564b", "true": "#e377c2"}
 _PHASE_COLORS = ("#f2f2f2", "#e4ecf7")
 
 
 def _save(fig, path: str | os.PathLike) -> str:
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as part:  # checked, written aside, renamed when complete
+            fig.savefig(part, dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return str(path)
 
 

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from evslip.io.atomic import write_text_file
+
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;
 padding:0 1.2em;color:#1d2329;line-height:1.45}
@@ -98,5 +100,5 @@ def write_report(path: str | Path, title: str, subtitle: str, sections: Sequence
                  meta: str = "") -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(render_report(title, subtitle, sections, meta), encoding="utf-8")
+    write_text_file(path, render_report(title, subtitle, sections, meta))
     return path

@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from evslip.detection.pipeline import DetectionResult  # noqa: E402
+from evslip.io.atomic import atomic_path  # noqa: E402
 
 _COLORS = {"raw": "#444444", "edge": "#1f77b4", "corner": "#d62728", "ft": "#2ca02c",
            "slip": "#9467bd"}
@@ -115,6 +116,9 @@ def plot_detection(result: DetectionResult, path: str | os.PathLike[str] | None 
     fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.align_ylabels(axes)
     if path is not None:
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
+        try:
+            with atomic_path(path) as part:  # checked, written aside, renamed when complete
+                fig.savefig(part, dpi=dpi)
+        finally:
+            plt.close(fig)
     return fig
