@@ -8,7 +8,7 @@ DEMO_EXTRAS := sim
 TEST_EXTRAS := dev,sim,dist,aedat4,evt3
 PYTEST_ARGS ?= -n 2
 
-.PHONY: demo test install lint bench clean
+.PHONY: demo test install lint bench clean ros2
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -22,12 +22,31 @@ $(VENV)/.stamp-test: pyproject.toml | $(PY)
 	$(PIP) install --quiet -e ".[$(TEST_EXTRAS)]"
 	touch $@
 
+# ROS 2 (docs/ros2.md): the [ros2] extra (ROS 2 Jazzy wheels from PyPI), without the wheels'
+# bootstrapper .pth that re-executes every Python process of the venv (evslip's ROS 2 processes
+# set their environment themselves: evslip/ros2/env.py), then the interface packages PyPI lacks,
+# generated into $(VENV)/ros2_msgs (cmake, g++; skipped when up to date).
+ROS2_MSGS := $(VENV)/ros2_msgs/.evslip-msgs-stamp
+ROS2_MSG_SOURCES := $(wildcard src/evslip/ros2/msgs/*.cmake src/evslip/ros2/msgs/*/*.* \
+                              src/evslip/ros2/msgs/*/*/*) src/evslip/ros2/build_msgs.py
+
+$(VENV)/.stamp-ros2: pyproject.toml | $(VENV)/.stamp-test
+	$(PIP) install --quiet -e ".[$(TEST_EXTRAS),ros2]"
+	rm -f $(VENV)/lib/python*/site-packages/ros_wheels_bootstrapper.pth
+	touch $@
+
+$(ROS2_MSGS): $(VENV)/.stamp-ros2 $(ROS2_MSG_SOURCES)
+	$(PY) -m evslip.ros2.build_msgs
+	touch $@
+
+ros2: $(ROS2_MSGS)
+
 install: $(VENV)/.stamp-test
 
 demo: $(VENV)/.stamp-demo
 	$(VENV)/bin/evslip demo --out results/demo
 
-test: $(VENV)/.stamp-test
+test: $(VENV)/.stamp-test $(ROS2_MSGS)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 lint: $(VENV)/.stamp-test
