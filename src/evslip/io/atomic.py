@@ -22,11 +22,14 @@ naming the target, with nothing left behind.
 Example
 -------
 >>> import json, os, tempfile
->>> target = os.path.join(tempfile.mkdtemp(), "result.json")
->>> with atomic_open(target, "w", encoding="utf-8") as fh:
-...     json.dump({"slip": True}, fh)
->>> open(target).read()
-'{"slip": true}'
+>>> with tempfile.TemporaryDirectory() as folder:
+...     target = os.path.join(folder, "result.json")
+...     with atomic_open(target, "w", encoding="utf-8") as fh:
+...         json.dump({"slip": True}, fh)
+...         print(os.listdir(folder))   # only the private folder while writing
+...     print(os.listdir(folder), open(target).read())
+['.result.json.part-...']
+['result.json'] {"slip": true}
 """
 
 from __future__ import annotations
