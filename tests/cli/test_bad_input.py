@@ -34,7 +34,7 @@ CASES = [
     (["convert", "{good}", "{good}/x.npy"], "Not a directory"),
     (["convert", "{neg}", "{out}/n.bag"], "cannot hold negative times"),
     (["detect", "{good}", "--approach", "edge", "--detector", "fast", "--sampling", "0:0.001"],
-     "labels none"),
+     "labels no"),
 ]
 
 

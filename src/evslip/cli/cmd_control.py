@@ -8,7 +8,7 @@ import math
 
 import click
 
-from evslip.cli.checks import figure_path, outputs_apart
+from evslip.cli.checks import check_outputs, figure_path, overwrite_option
 from evslip.control import (
     DEFAULT_CORNER_RANGE,
     DEFAULT_EDGE_RANGE,
@@ -64,11 +64,12 @@ def _controller(config: str | None, edge_range: str | None,
 @click.option("--json", "as_json", is_flag=True, help="Print {\"force\": ...} as JSON.")
 @click.option("--surface", type=click.Path(dir_okay=False),
               help="Draw the control surface and membership functions to this image file.")
-def control(edge, corner, edge_range, corner_range, config, as_json, surface):
+@overwrite_option
+def control(edge, corner, edge_range, corner_range, config, as_json, surface, overwrite):
     """Grip force (% of the holding force) for an incipient slip of EDGE and CORNER events,
     by the paper's Mamdani controller (Algorithm 3, Table III) or a --config file."""
     figure_path(surface, "--surface")
-    outputs_apart({"--config": config}, {"--surface": surface})
+    check_outputs({"--surface": surface}, inputs={"--config": config}, overwrite=overwrite)
     for name, value in (("--edge", edge), ("--corner", corner)):
         if value is not None and not (math.isfinite(value) and value >= 0):
             raise ConfigError(f"{name} is a count of events: a finite number >= 0, got {value}")

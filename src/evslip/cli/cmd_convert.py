@@ -6,7 +6,7 @@ import os
 
 import click
 
-from evslip.cli.checks import CHUNK_SIZE, outputs_apart
+from evslip.cli.checks import CHUNK_SIZE, check_outputs, overwrite_option
 from evslip.cli.io_options import (
     dropped_count,
     on_unsorted_option,
@@ -15,6 +15,8 @@ from evslip.cli.io_options import (
     tracked,
 )
 from evslip.io import DEFAULT_CHUNK_SIZE, write_events
+from evslip.io.atomic import check_interrupt, deferred_interrupts
+from evslip.io.open import write_format
 
 
 @click.command("convert")
@@ -29,19 +31,28 @@ from evslip.io import DEFAULT_CHUNK_SIZE, write_events
 @click.option("--width", type=click.IntRange(min=1), default=None, help="Sensor width of SRC.")
 @click.option("--height", type=click.IntRange(min=1), default=None, help="Sensor height of SRC.")
 @on_unsorted_option
+@overwrite_option
 def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | None,
-            width: int | None, height: int | None, on_unsorted: str) -> None:
-    """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, ROS 2 folder), streaming."""
-    outputs_apart({"SRC": src}, {"DST": dst})
-    with open_stream(src, topic, chunk_size, width, height, on_unsorted) as stream:
-        total = len(stream) if hasattr(stream, "__len__") else None
-        with progress_bar(f"{os.path.basename(src)} -> {os.path.basename(dst.rstrip('/'))}",
-                          total) as bar:
-            task = bar.add_task("convert", total=total)
-            write_events(dst, tracked(stream, bar, task), geometry=stream.geometry,
-                         format=fmt)
-            done = int(bar.tasks[0].completed)
-        dropped = dropped_count(stream) if on_unsorted == "drop" else None
+            width: int | None, height: int | None, on_unsorted: str, overwrite: bool) -> None:
+    """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, ROS 2 folder), streaming.
+
+    DST is written aside and renamed into place when complete: an error or Ctrl-C leaves no
+    DST (and an existing one, replaced only with --overwrite, untouched)."""
+    out_format = write_format(dst, fmt)
+    check_outputs({"DST": dst}, inputs={"SRC": src}, overwrite=overwrite, kinds={"DST": "any"})
+    options = {"overwrite": True} if overwrite and out_format.startswith("rosbag") else {}
+    # Ctrl-C is taken between chunks (never inside h5py's callbacks, where it would be lost)
+    with deferred_interrupts():
+        with open_stream(src, topic, chunk_size, width, height, on_unsorted) as stream:
+            check_interrupt()
+            total = len(stream) if hasattr(stream, "__len__") else None
+            with progress_bar(f"{os.path.basename(src)} -> {os.path.basename(dst.rstrip('/'))}",
+                              total) as bar:
+                task = bar.add_task("convert", total=total)
+                write_events(dst, tracked(stream, bar, task), geometry=stream.geometry,
+                             format=fmt, **options)
+                done = int(bar.tasks[0].completed)
+            dropped = dropped_count(stream) if on_unsorted == "drop" else None
     note = "" if dropped is None else f" (dropped {dropped:,} unsorted events)"
     click.echo(f"wrote {done:,} events to {dst}{note}", err=True)
 

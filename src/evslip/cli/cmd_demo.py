@@ -9,7 +9,7 @@ import time
 
 import click
 
-from evslip.cli.checks import SEED, Seconds
+from evslip.cli.checks import SEED, Seconds, check_folder_outputs, overwrite_option
 
 
 def _fmt(v, spec="{:.1f}") -> str:
@@ -26,8 +26,13 @@ def _fmt(v, spec="{:.1f}") -> str:
               help="Run detection and control on this recording instead of the simulator.")
 @click.option("--sampling-s", type=Seconds(positive=True), default=0.5, show_default=True,
               help="With --input: noise-sampling interval, the first N seconds (nothing moves).")
-def demo(out, seed, scenario, input_path, sampling_s):
+@overwrite_option
+def demo(out, seed, scenario, input_path, sampling_s, overwrite):
     """Event-based slip detection and fuzzy grip-force control, end to end, with a report."""
+    # before any work: the files it writes are not links, devices, FIFOs or the input, and
+    # exist only with --overwrite (the report and the figure are written aside, then renamed)
+    check_folder_outputs("--out", out, ["report.html", "task.png", "summary.json"],
+                         overwrite=overwrite, inputs={"--input": input_path})
     from rich.console import Console
     from rich.table import Table
 

@@ -8,7 +8,7 @@ import math
 
 import click
 
-from evslip.cli.checks import WINDOW_US, figure_path, outputs_apart
+from evslip.cli.checks import WINDOW_US, check_outputs, figure_path, overwrite_option
 from evslip.cli.io_options import (
     dropped_count,
     geometry_options,
@@ -17,6 +17,7 @@ from evslip.cli.io_options import (
 )
 from evslip.detection.detectors import APPROACHES
 from evslip.errors import ConfigError, DetectionError, EventFormatError
+from evslip.io.atomic import atomic_outputs
 
 
 def parse_sampling(text: str) -> tuple[float, float]:
@@ -83,19 +84,20 @@ def _read_wrench(path: str, fmt: str, topic: str | None):
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
               help="Draw the paper-style figure (PNG, PDF or SVG).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result JSON on stdout.")
+@overwrite_option
 @on_unsorted_option
 @geometry_options
 def detect(input_path, approach, detector, preset, window_us, step_us, sampling, sbias, floor,
-           with_features, ft_topic, out_path, windows_path, plot_path, as_json, on_unsorted,
-           width, height):
+           with_features, ft_topic, out_path, windows_path, plot_path, as_json, overwrite,
+           on_unsorted, width, height):
     """Detect incipient and gross slip in the recording IN (any format evslip reads)."""
     from evslip.detection.pipeline import detect as run_detect
     from evslip.io import detect_format, open_events
 
     start_end = parse_sampling(sampling)
     figure_path(plot_path, "--plot")
-    outputs_apart({"IN": input_path},
-                  {"--out": out_path, "--windows": windows_path, "--plot": plot_path})
+    outputs = {"--out": out_path, "--windows": windows_path, "--plot": plot_path}
+    check_outputs(outputs, inputs={"IN": input_path}, overwrite=overwrite)
     options = reader_options(on_unsorted, width, height)
     # The F/T series first: a missing topic is reported before the (longer) event decoding.
     wrench = _read_wrench(input_path, detect_format(input_path), ft_topic)
@@ -109,17 +111,20 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling,
                         window_us=window_us, step_us=step_us, sampling=start_end, sbias=sbias,
                         floor=floor, with_features=with_features, wrench=wrench)
     doc = result.to_json()
-    if out_path:
-        with open(out_path, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2)
-    if windows_path:
-        d = result.decisions
-        result.windows.write_csv(windows_path, {"slip": d.slip.astype(int), "s_raw": d.s_raw,
-                                                "s_edge": d.s_edge, "s_corner": d.s_corner})
-    if plot_path:
-        from evslip.viz.slip_figure import plot_detection
+    # written aside, renamed into place together once all are complete (evslip.io.atomic)
+    with atomic_outputs(outputs) as part:
+        if out_path:
+            with open(part["--out"], "x", encoding="utf-8") as fh:
+                json.dump(doc, fh, indent=2)
+        if windows_path:
+            d = result.decisions
+            result.windows.write_csv(part["--windows"], {
+                "slip": d.slip.astype(int), "s_raw": d.s_raw, "s_edge": d.s_edge,
+                "s_corner": d.s_corner})
+        if plot_path:
+            from evslip.viz.slip_figure import plot_detection
 
-        plot_detection(result, plot_path)
+            plot_detection(result, part["--plot"])
     if as_json:
         click.echo(json.dumps(doc, indent=2))
         return

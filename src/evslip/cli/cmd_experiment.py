@@ -3,9 +3,17 @@ thin shell over :func:`evslip.experiments.protocols.run_experiment`."""
 
 from __future__ import annotations
 
+import os
+
 import click
 
-from evslip.cli.checks import SEED
+from evslip.cli.checks import (
+    SEED,
+    alias_value,
+    check_folder_outputs,
+    check_outputs,
+    overwrite_option,
+)
 from evslip.errors import ConfigError
 
 NAMES = ("accuracy", "accuracy-noise", "sampling-rate", "noise-levels", "features", "detectors",
@@ -27,8 +35,12 @@ NAMES = ("accuracy", "accuracy-noise", "sampling-rate", "noise-levels", "feature
                    "docs/experiments.md). Not comparable with the paper.")
 @click.option("--out", "out", type=click.Path(file_okay=False), required=True,
               help="Output directory: OUT/<experiment>/results.json, *.csv, *.png, report.html.")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
-def experiment(name, trials, workers, scheduler, seed, quick, out, no_progress):
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--no-progress", is_flag=True, hidden=True,
+              help="Deprecated spelling of --quiet.")
+@overwrite_option
+def experiment(name, trials, workers, scheduler, seed, quick, out, quiet, no_progress,
+               overwrite):
     """Run experiment NAME of the paper (or `all`) and write its results and report.
 
     Trials are independent Dask tasks: the results do not depend on --workers; a failed trial
@@ -36,14 +48,22 @@ def experiment(name, trials, workers, scheduler, seed, quick, out, no_progress):
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from evslip.experiments.protocols import run_experiment
+    from evslip.experiments.protocols import ALL, run_experiment
 
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
+    quiet = alias_value(quiet, no_progress, "--quiet", "--no-progress", unset=False)
+    # before any trial: OUT/<experiment>/ holds no file yet (unless --overwrite) and none that
+    # is a link, a device or a FIFO; every file is then written aside and renamed into place
+    check_folder_outputs("--out", out, [], overwrite=overwrite)
+    for each in (ALL if name == "all" else (name,)):
+        check_folder_outputs("--out", os.path.join(out, each), None, overwrite=overwrite)
+    if name == "all":
+        check_outputs({"--out": os.path.join(out, "report.html")}, overwrite=overwrite)
     failed: list[str] = []
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[last]}"), TimeElapsedColumn(),
-                  disable=no_progress, transient=False) as bar:
+                  disable=quiet, transient=False) as bar:
         task_id = {}
 
         def progress(outcome, done, total):

@@ -10,7 +10,7 @@ from typing import Any
 import click
 import numpy as np
 
-from evslip.cli.checks import CHUNK_SIZE, outputs_apart
+from evslip.cli.checks import CHUNK_SIZE, check_outputs, overwrite_option
 from evslip.cli.io_options import (
     dropped_count,
     geometry_options,
@@ -21,6 +21,7 @@ from evslip.core import SensorGeometry
 from evslip.errors import ConfigError
 from evslip.features import DETECTORS, count_labels, make_detector
 from evslip.io import DEFAULT_CHUNK_SIZE, open_events
+from evslip.io.atomic import atomic_path
 
 _PRESETS = sorted({name for _, presets, _ in DETECTORS.values() for name in presets})
 
@@ -86,21 +87,23 @@ def label_recording(path: str, *, detector: str, preset: str | None, chunk_size:
 @click.option("--chunk-size", type=CHUNK_SIZE, default=DEFAULT_CHUNK_SIZE,
               show_default=True, help="Events per chunk (memory bound).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@overwrite_option
 @on_unsorted_option
 @geometry_options
 def features(path: str, detector: str, preset: str | None, out: str | None, topic: str | None,
-             chunk_size: int, as_json: bool, on_unsorted: str, width: int | None,
-             height: int | None) -> None:
+             chunk_size: int, as_json: bool, overwrite: bool, on_unsorted: str,
+             width: int | None, height: int | None) -> None:
     """Label each event of PATH with e-Harris, e-FAST or ARC*; print counts and speed."""
     if out is not None and Path(out).suffix != ".npy":
         raise ConfigError(f"--out must be a .npy file, got {out}")
-    outputs_apart({"PATH": path}, {"--out": out})
+    check_outputs({"--out": out}, inputs={"PATH": path}, overwrite=overwrite)
     options = reader_options(on_unsorted, width, height)
     labels, summary = label_recording(path, detector=detector, preset=preset,
                                       chunk_size=chunk_size, topic=topic, on_unsorted=on_unsorted,
                                       geometry=options.get("geometry"))
     if out is not None:
-        np.save(out, labels, allow_pickle=False)
+        with atomic_path(out) as part:  # written aside, renamed when complete
+            np.save(part, labels, allow_pickle=False)
         summary["out"] = out
     if as_json:
         click.echo(json.dumps(summary))

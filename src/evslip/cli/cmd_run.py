@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from evslip.cli.checks import SEED, WINDOW_US, Seconds, outputs_apart
+from evslip.cli.checks import SEED, WINDOW_US, Seconds, check_outputs, overwrite_option
 from evslip.errors import ConfigError
 
 
@@ -77,9 +77,10 @@ def _progress_line(pipeline, _step) -> str:
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of sim:NAME.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 @click.option("--quiet", is_flag=True, help="No live progress line.")
+@overwrite_option
 def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id, log_path,
         approach, detector, threads, window_us, sampling_s, grasp_s, min_force, max_force, seed,
-        as_json, quiet):
+        as_json, quiet, overwrite):
     """Run the three-stage slip-control loop (sample noise, grasp, monitor) on SOURCE.
 
     SOURCE is a recording (any format `evslip info` reads), sim:SCENARIO (the simulator, closed
@@ -91,7 +92,8 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
     from evslip.runtime.runner import run as run_loop
 
     pace = _parse_speed(speed)
-    outputs_apart({"SOURCE": source}, {"--log": log_path})
+    check_outputs({"--log": log_path}, inputs={"SOURCE": source, "--task": task_path},
+                  overwrite=overwrite)
     task = stages.load_task(task_path) if task_path else stages.TASK_PRESETS["paper"]
     is_sim = source.startswith("sim:")
     overrides = {}

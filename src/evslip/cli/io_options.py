@@ -11,6 +11,7 @@ import numpy as np
 from evslip.core import SensorGeometry
 from evslip.errors import ConfigError
 from evslip.io import EventStream, detect_format, open_events
+from evslip.io.atomic import check_interrupt
 
 if TYPE_CHECKING:
     from rich.progress import Progress
@@ -86,8 +87,10 @@ def progress_bar(what: str, total: int | None) -> Progress:
 
 
 def tracked(stream: EventStream, progress: Progress, task: Any) -> Iterator[np.ndarray]:
-    """The chunks of ``stream``, advancing ``task`` of ``progress`` by their sizes."""
+    """The chunks of ``stream``, advancing ``task`` of ``progress`` by their sizes (and raising
+    a Ctrl-C deferred by :func:`evslip.io.atomic.deferred_interrupts` between them)."""
     for chunk in stream:
+        check_interrupt()
         progress.update(task, advance=chunk.shape[0])
         yield chunk
 

@@ -3,13 +3,16 @@
 Subcommands live in ``evslip/cli/cmd_*.py`` modules; each exposes ``COMMANDS``, a list of
 click commands, and is found here in sorted order, so adding a command touches no shared file.
 Any :class:`evslip.errors.EvslipError` (bad user input) becomes ``error: ...`` on stderr and
-exit code 2, never a traceback.
+exit code 2, never a traceback; so does an operating-system error (a full disk, a permission).
+Ctrl-C stops any command with ``aborted`` on stderr and exit code 130 (``evslip run`` prints
+its summary first); what it was writing is not left behind (see :mod:`evslip.io.atomic`).
 """
 
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import pkgutil
 import sys
 
@@ -19,6 +22,8 @@ import evslip
 from evslip.errors import EvslipError
 
 EXIT_USER_ERROR = 2
+#: Exit code after Ctrl-C (128 + SIGINT, as a shell reports it).
+EXIT_INTERRUPTED = 130
 
 
 class GuardedGroup(click.Group):
@@ -58,10 +63,10 @@ class GuardedGroup(click.Group):
         except EvslipError as exc:
             click.echo(f"error: {exc}", err=True)
             ctx.exit(EXIT_USER_ERROR)
-        except (FileNotFoundError, IsADirectoryError, NotADirectoryError, FileExistsError,
-                PermissionError) as exc:
-            name = exc.filename if exc.filename is not None else ""
-            click.echo(f"error: {exc.strerror or exc}: {name}", err=True)
+        except OSError as exc:  # a missing file, a permission, a full disk: one line too
+            reason = os.strerror(exc.errno) if exc.errno else (exc.strerror or str(exc))
+            name = f": {exc.filename}" if exc.filename is not None else ""
+            click.echo(f"error: {reason.splitlines()[0] if reason else exc!r}{name}", err=True)
             ctx.exit(EXIT_USER_ERROR)
 
 
@@ -99,9 +104,12 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.ClickException as exc:  # e.g. a file a click.File could not open
         click.echo(f"error: {exc.format_message()}", err=True)
         return exc.exit_code
-    except click.exceptions.Abort:
+    except click.exceptions.Abort:  # Ctrl-C (click turns KeyboardInterrupt into Abort)
         click.echo("aborted", err=True)
-        return 1
+        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:  # a Ctrl-C outside click's own handling (parsing, cleanup)
+        click.echo("\naborted", err=True)
+        return EXIT_INTERRUPTED
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except SystemExit as exc:
