@@ -87,11 +87,21 @@ def control(edge, corner, edge_range, corner_range, config, as_json, surface, ov
     if edge is None:
         return
     force = ctl.decide(edge, corner)
+    clipped = ctl.clipped(edge, corner)
     if as_json:
         doc = {"force": force} if force is not None else {"force": None,
                                                           "reason": "no rule fires"}
+        doc["clipped"] = bool(clipped)
+        if clipped:
+            doc["clipped_inputs"] = list(clipped)
         click.echo(json.dumps(doc))
-    elif force is None:
+        return
+    for name in clipped:  # the controller decided on the universe's bound, not the value
+        var = next(v for v in ctl.spec.inputs if v.name == name)
+        value = edge if name == ctl.input_names[0] else corner
+        click.echo(f"note: {name} = {value:g} lies outside its universe {var.low:g}:{var.high:g} "
+                   "and was clipped to it", err=True)
+    if force is None:
         click.echo("no command (no rule fires)")
     else:
         click.echo(f"{force:.4f} %")

@@ -111,6 +111,8 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling,
                         window_us=window_us, step_us=step_us, sampling=start_end, sbias=sbias,
                         floor=floor, with_features=with_features, wrench=wrench)
     doc = result.to_json()
+    for warning in result.warnings:  # also in the JSON ("warnings", "sampling.quiet")
+        click.echo(f"warning: {warning}", err=True)
     # written aside, renamed into place together once all are complete (evslip.io.atomic)
     with atomic_outputs(outputs) as part:
         if out_path:

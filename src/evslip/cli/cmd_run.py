@@ -135,11 +135,21 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
         click.echo(f"evslip run: {source} {pace_text}, task {task.name!r} ({task.approach}, "
                    f"{task.window_us} us windows), gripper {gripper}; Ctrl-C stops", err=True)
 
+    told = []  # sampling warnings already printed (they come when a sampling stage ends)
+
+    def tell_sampling(p):
+        for warning in p.sampling_warnings:
+            if warning not in told:
+                told.append(warning)
+                click.echo(("\n" if tty and not quiet else "") + f"warning: {warning}", err=True)
+
     def progress(p, step):
+        tell_sampling(p)
         if not quiet and tty:
             click.echo("\r" + _progress_line(p, step), nl=False, err=True)
 
     report = run_loop(src, pipeline, progress=progress)
+    tell_sampling(pipeline)
     if not quiet and tty:
         click.echo("", err=True)
     s = report.summary

@@ -961,6 +961,7 @@ class Pipeline:
             "dropped_backwards": self.dropped_backwards,
             "dropped_invalid": self.dropped_invalid,
             "faults": len(self.faults),
+            "sampling_warnings": list(self.sampling_warnings),
             "latency": lat.to_dict(),
         }
 

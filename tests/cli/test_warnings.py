@@ -1,0 +1,62 @@
+"""What a user needs to be told (issue 14 item 7): a sampling interval that was not quiet
+(detect, run) and a controller input clipped to its universe (control)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from evslip.cli.main import main
+from evslip.core import DAVIS240C, EventArray, make_events
+from evslip.io import write_events
+
+
+def _recording(path, burst_at_us=None, seed=0):
+    rng = np.random.default_rng(seed)
+    t = [rng.integers(0, 2_000_000, rng.poisson(8000))]
+    if burst_at_us is not None:
+        t.append(np.full(300, burst_at_us))
+    t = np.sort(np.concatenate(t))
+    ev = make_events(t, rng.integers(0, 240, t.size), rng.integers(0, 180, t.size),
+                     rng.integers(0, 2, t.size))
+    write_events(path, EventArray(ev, DAVIS240C))
+    return path
+
+
+@pytest.mark.parametrize("burst", [None, 400_100])
+def test_detect_warns_on_stderr_and_in_its_json(tmp_path, capsys, burst):
+    rec = _recording(tmp_path / "rec.npy", burst)
+    out = tmp_path / "result.json"
+    assert main(["detect", str(rec), "--approach", "baseline", "--sampling", "0:1",
+                 "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    doc = json.loads(out.read_text())
+    if burst is None:
+        assert "warning:" not in err and doc["warnings"] == [] and doc["sampling"]["quiet"]
+    else:
+        assert err.count("warning: ") == 2 and "burst" in err
+        assert len(doc["warnings"]) == 2 and doc["sampling"]["quiet"] is False
+
+
+def test_run_warns_at_the_end_of_sampling(tmp_path, capsys):
+    rec = _recording(tmp_path / "rec.npy", 400_100)
+    assert main(["run", str(rec), "--approach", "baseline", "--sampling-s", "1",
+                 "--grasp-s", "0", "--quiet", "--json"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert len(doc["sampling_warnings"]) == 1 and "burst" in doc["sampling_warnings"][0]
+    assert "warning: the sampling interval holds a burst" in captured.err
+
+
+@pytest.mark.parametrize("edge,corner,clipped", [(40, 10, []), (500, 10, ["edge"]),
+                                                 (500, 90, ["edge", "corner"])])
+def test_control_reports_clipped_inputs(capsys, edge, corner, clipped):
+    assert main(["control", "--edge", str(edge), "--corner", str(corner), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["clipped"] is bool(clipped)
+    assert doc.get("clipped_inputs", []) == clipped
+    assert main(["control", "--edge", str(edge), "--corner", str(corner)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("was clipped") == len(clipped)
