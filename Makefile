@@ -44,7 +44,7 @@ ros2: $(ROS2_MSGS)
 install: $(VENV)/.stamp-test
 
 demo: $(VENV)/.stamp-demo
-	$(VENV)/bin/evslip demo --out results/demo
+	$(VENV)/bin/evslip demo --out results/demo --overwrite
 
 test: $(VENV)/.stamp-test $(ROS2_MSGS)
 	$(PY) -m pytest $(PYTEST_ARGS)
