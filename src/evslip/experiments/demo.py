@@ -68,10 +68,12 @@ def demo_simulation(out: str | Path, *, seed: int = 0, scenario: str = "manipula
              p["force_commanded_pct"], p["true_slips"], p["true_travel_mm"]] for p in phases]
     q = qsm
     qtext = ("Q_sm could not be computed: " + q.get("reason", "")) if q.get("qsm_mm") is None \
-        else (f"Q_sm = {q['qsm_mm']:.2f} mm ({q['qsm_px']:.1f} px) from the corner events of "
-              f"the frames {q['start']['t_start_us'] / 1e6:.3f}-{q['start']['t_end_us'] / 1e6:.3f}"
+        else (f"Q_sm = {q['qsm_mm']:.2f} mm ({q['qsm_px']:.1f} px) from {len(q['corners_used'])}"
+              f" of the marker's {q['n_corners']} corner points, seen in the frames "
+              f"{q['start']['t_start_us'] / 1e6:.3f}-{q['start']['t_end_us'] / 1e6:.3f}"
               f" s and {q['end']['t_start_us'] / 1e6:.3f}-{q['end']['t_end_us'] / 1e6:.3f} s; "
-              f"the simulator's true displacement between them: {q['true_mm']:.2f} mm.")
+              f"the simulator's true displacement between them: {q['true_mm']:.2f} mm "
+              f"(|Q_sm - true| = {q['abs_error_mm']:.2f} mm).")
     sec = Section(f"{scenario}: closed loop on the simulator", paragraphs=[
         f"Scenario '{scenario}', seed {seed}: the runtime pipeline samples the noise for "
         f"{sc.sampling_s:g} s, grasps with {sc.grip_percent:g} %, monitors slip with the "

@@ -9,9 +9,9 @@ safety unit, to the simulated gripper (:class:`evslip.runtime.sinks.SimulatedGri
 Monitoring ends at the release (a grip command after it would close the gripper again).
 
 Reported per trial: N_control (the slip-driven force adjustments), the force commanded per task
-phase, slips detected and true slips per phase, and the slip metric Q_sm from the corner events
-(:mod:`evslip.experiments.slip_metric`), beside the simulator's true displacement of the marker
-between the same two event frames.
+phase, slips detected and true slips per phase, and the slip metric Q_sm from the marker's
+corner points (:mod:`evslip.experiments.slip_metric`), beside the simulator's true displacement
+of the marker between the same two event frames.
 """
 
 from __future__ import annotations
@@ -22,7 +22,13 @@ from typing import Any
 import numpy as np
 
 from evslip.errors import ConfigError
-from evslip.experiments.slip_metric import active_frame, slip_metric, true_displacement
+from evslip.experiments.slip_metric import (
+    DEFAULT_PARAMS,
+    end_frame,
+    slip_metric,
+    start_frame,
+    true_displacement,
+)
 from evslip.experiments.trials import SERIES_POINTS, _downsample, _ft_series
 
 #: Phase after which the grasp counts as established (the caging slip has been handled).
@@ -163,19 +169,39 @@ def phase_table(run: Mapping[str, Any]) -> list[dict]:
     return rows
 
 
-def qsm_of_run(run: Mapping[str, Any], *, frame_us: int = 20_000, min_corners: int = 20,
-               detector: str = "harris") -> dict[str, Any]:
-    """Q_sm of a closed-loop run from its corner events, and the true displacement.
+def marker_corner_count(scenario) -> int | None:
+    """Corner points of the scenario's marker (its polygon's vertices); ``None`` for a circle
+    (a 256-gon: no corner to detect) or a texture."""
+    from evslip.sim.marker import shape_vertices_mm
 
-    Start frame (the marker "after the initial grasp"): the last ``frame_us`` event frame with
-    at least ``min_corners`` corner events between the end of sampling and the start of the
-    ``lift`` phase, i.e. where the marker came to rest after the grasp adjustments (if the grasp
-    did not move it, the first such frame after the lift starts). End frame ("before the
-    release"): the last such frame ending at or before the release. Corner labels come from a
-    fresh e-Harris over the whole recording (the pipeline labelled the same events the same way:
-    labels do not depend on chunking). The true displacement is the distance between the
-    simulator's mean marker positions over the same two frames.
+    if scenario.marker_shape in ("circle", "texture"):
+        return None
+    return int(len(shape_vertices_mm(scenario.marker_shape, scenario.marker_size_mm)))
+
+
+def qsm_of_run(run: Mapping[str, Any], *, frame_us: int = 20_000, min_corner_events: int = 3,
+               detector: str = "harris") -> dict[str, Any]:
+    """Q_sm of a closed-loop run from its corner points, and the true displacement.
+
+    Corner labels come from a fresh e-Harris over the whole recording (the pipeline labelled the
+    same events the same way: labels do not depend on chunking). A corner point is a cluster of
+    at least ``min_corner_events`` corner events of a ``frame_us`` frame
+    (:mod:`evslip.experiments.slip_metric`). Start frame (the marker "after the initial
+    grasp"): the last frame showing all the marker's corners between the end of sampling and the
+    start of the ``lift`` phase, i.e. where the marker came to rest after the grasp adjustments
+    (if there is none, the first such frame after the lift starts). End frame ("before the
+    release"): the last frame ending at or before the release that shows every corner expected
+    inside the sensor. Q_sm: the distance between the centroids of the same corner points in the
+    two frames. ``true_mm``: the distance between the simulator's marker positions at the ends
+    of the same two frames (where the corner points place the corners); ``error_mm = qsm_mm -
+    true_mm``, ``abs_error_mm`` its size; ``true_to_release_mm``: the true displacement from the
+    end of the start frame to the release, for the motion no frame after the end frame shows;
+    ``centroid_vs_true_px``: how far the marker centre estimated in each frame (start: centroid
+    of all its corner points; end: that plus the measured displacement) lies from the projected
+    true centre (e-Harris fires about 1 px inside the corners: a constant offset).
     """
+    from dataclasses import replace
+
     from evslip.core import EventArray
     from evslip.experiments.trials import DETECTOR_PRESETS
     from evslip.features import make_detector
@@ -188,39 +214,54 @@ def qsm_of_run(run: Mapping[str, Any], *, frame_us: int = 20_000, min_corners: i
     t_grasped = int(phases[GRASPED_PHASE]["start_us"]) if GRASPED_PHASE in phases else t_sampled
     t_to = int(run["release_us"] if run["release_us"] is not None else run["end_us"])
     t_to = min(t_to, int(run["end_us"]))
-    out: dict[str, Any] = {"frame_us": int(frame_us), "min_corners": int(min_corners),
-                           "grasped_us": t_grasped, "release_us": t_to}
+    params = replace(DEFAULT_PARAMS, frame_us=int(frame_us), min_events=int(min_corner_events))
+    n_corners = marker_corner_count(sim.scenario)
+    mm_px = sim.camera.mm_per_pixel
+    out: dict[str, Any] = {"method": "corner points", "params": dict(params.__dict__),
+                           "frame_us": int(frame_us), "grasped_us": t_grasped,
+                           "release_us": t_to, "n_corners": n_corners, "mm_per_pixel": mm_px}
+    none = {"qsm_px": None, "qsm_mm": None, "true_mm": None, "error_mm": None,
+            "abs_error_mm": None}
+    if n_corners is None:
+        return {**out, **none, "reason": f"the {sim.scenario.marker_shape} marker has no corner "
+                                          "points"}
     if ev.size == 0:
-        return {**out, "qsm_px": None, "qsm_mm": None, "reason": "no events"}
+        return {**out, **none, "reason": "no events"}
     labels = make_detector(detector, preset=DETECTOR_PRESETS[detector],
                            geometry=sim.geometry).process(EventArray(ev, sim.geometry))[0]
-    kw = {"frame_us": frame_us, "min_corners": min_corners}
-    start = active_frame(ev, labels, t_sampled, t_grasped, **kw)
+    size = (int(sim.geometry.width), int(sim.geometry.height))
+    kw = {"n_corners": n_corners, "sensor_size": size, "params": params}
+    start = start_frame(ev, labels, t_sampled, t_grasped, **kw)
     if start is None:
-        start = active_frame(ev, labels, t_grasped, t_to, last=False, **kw)
-    end = active_frame(ev, labels, t_grasped, t_to, **kw)
-    if start is None or end is None or end[0] < start[1]:
-        return {**out, "qsm_px": None, "qsm_mm": None,
-                "reason": f"fewer than two {frame_us} us frames with >= {min_corners} corner "
-                          "events"}
-    mm_px = sim.camera.mm_per_pixel
-    m = slip_metric(ev, labels, start, end, mm_per_pixel=mm_px)
+        start = start_frame(ev, labels, t_grasped, t_to, last=False, **kw)
+    if start is None:
+        return {**out, **none, "reason": f"no {frame_us} us frame shows all {n_corners} "
+                                          "corners of the marker after the grasp"}
+    end = end_frame(ev, labels, start, t_to, sensor_size=size, params=params)
+    if end is None:
+        return {**out, **none, "start_frame_us": list(start),
+                "reason": f"no {frame_us} us frame after the start frame shows every corner "
+                          "expected inside the sensor"}
+    m = slip_metric(ev, labels, start, end, mm_per_pixel=mm_px, **kw)
+    if m.qsm_mm is None:
+        return {**out, **none, **m.to_json()}
     true = true_displacement(run["truth_rows"], start, end)
+    to_release = true_displacement(run["truth_rows"], start, (t_to - int(frame_us), t_to))
     cam = sim.camera
-    seen = [(m.start.x_px, m.start.y_px), (m.end.x_px, m.end.y_px)]
     projected = [cam.project(*true["start_mm"]), cam.project(*true["end_mm"])]
+    err = m.qsm_mm - true["distance_mm"]
     return {**out, **m.to_json(), "true_mm": true["distance_mm"],
             "true_px": true["distance_mm"] / mm_px, "true": true,
-            "error_mm": None if m.qsm_mm is None else m.qsm_mm - true["distance_mm"],
+            "error_mm": err, "abs_error_mm": abs(err),
+            "true_to_release_mm": to_release["distance_mm"],
             "centroid_vs_true_px": [float(np.hypot(a[0] - float(b[0]), a[1] - float(b[1])))
-                                    for a, b in zip(seen, projected, strict=True)],
-            "mm_per_pixel": mm_px}
+                                    for a, b in zip(m.centre_px, projected, strict=True)]}
 
 
 def suppression_trial(*, seed: int, scenario_params: Mapping[str, Any] | None = None,
                       noise: str = "davis240c", edge_range: tuple[float, float] | None = None,
                       corner_range: tuple[float, float] | None = None,
-                      frame_us: int = 20_000, min_corners: int = 20,
+                      frame_us: int = 20_000, min_corner_events: int = 3,
                       keep_series: bool = False, condition: str = "") -> dict:
     """One closed-loop manipulation trial (see the module docstring); JSON-able result.
 
@@ -253,7 +294,7 @@ def suppression_trial(*, seed: int, scenario_params: Mapping[str, Any] | None = 
         "faults": [{"t_us": f.t_us, "kind": f.kind, "message": f.message}
                    for f in pipeline.faults],
         "condition": condition, "held": _held(run),
-        "qsm": qsm_of_run(run, frame_us=frame_us, min_corners=min_corners),
+        "qsm": qsm_of_run(run, frame_us=frame_us, min_corner_events=min_corner_events),
     }
     if keep_series:
         out["series"] = task_series(run)
