@@ -66,28 +66,39 @@ def test_scene_uses_elliptic_cones_and_a_fine_timestep():
 
 
 def _drop_trial(grip_percent: float):
-    sc = make_scenario("load", seed=3, sampling_s=0.2, lift_m=0.1, duration_s=2.5,
+    # 3 s: room for the drop after the arm has settled (scenarios.arm_settling_s)
+    sc = make_scenario("load", seed=3, sampling_s=0.2, lift_m=0.1, duration_s=3.0,
                        grip_percent=grip_percent)
     sim = Simulation(sc, seed=3, vision=False)
     rows = np.concatenate([s.truth_rows for s in sim.iter_steps(chunk_us=250_000)])
     return sc, sim.truth_dict(), rows
 
 
-def test_dropped_weight_makes_the_box_slip_and_a_higher_grip_stops_it():
-    sc, truth, rows = _drop_trial(12.5)  # the paper's 5 N per contact
-    impact_us = (sc.drop.time_s + math.sqrt(2 * sc.drop.height_m / G)) * 1e6
-    onsets = truth["slip_onsets_us"]
-    assert onsets, "the 200 g drop did not make the box slip"
-    first = [t for t in onsets if t >= sc.drop.time_s * 1e6]
-    assert first and abs(first[0] - impact_us) < 5_000, (first, impact_us)
-    after = rows["t"] > sc.drop.time_s * 1e6
-    travel = rows["y_mm"][after].max() - rows["y_mm"][after][0]
-    assert travel > 1.0, f"marker moved only {travel:.3f} mm after the drop"
-    # 60 % (24 N per contact): the same drop, no slip
-    _, truth_hi, rows_hi = _drop_trial(60.0)
-    assert all(t < sc.drop.time_s * 1e6 for t in truth_hi["slip_onsets_us"])
-    after = rows_hi["t"] > sc.drop.time_s * 1e6
-    assert np.ptp(rows_hi["y_mm"][after]) < 0.05
+def _momentum_slip_mm(sc, grip_percent: float) -> float:
+    """Slip of a box hit by the falling weight, if the impact were instantaneous: box and
+    weight share the weight's momentum, then Coulomb friction ``2 mu F`` stops them both."""
+    p = sc.scene
+    m_w, m_b = p.weight_mass_kg, p.box_mass_kg
+    v = m_w * math.sqrt(2 * G * sc.drop.height_m) / (m_w + m_b)
+    decel = (2 * p.friction_mu * sc.gripper.force_from_percent(grip_percent)) / (m_w + m_b) - G
+    return v * v / (2 * decel) * 1e3
+
+
+def test_dropped_weight_makes_the_box_slip_as_momentum_and_friction_say():
+    for grip in (12.5, 60.0):  # the paper's 5 N per contact, and 24 N
+        sc, truth, rows = _drop_trial(grip)
+        impact_us = (sc.drop.time_s + math.sqrt(2 * sc.drop.height_m / G)) * 1e6
+        first = [t for t in truth["slip_onsets_us"] if t >= sc.drop.time_s * 1e6]
+        assert first and abs(first[0] - impact_us) < 2_000, (grip, first, impact_us)
+        after = rows["t"] > sc.drop.time_s * 1e6
+        travel = rows["y_mm"][after].max() - rows["y_mm"][after][0]
+        # The stiff impact (a few ms) hands the box the shared momentum before friction can
+        # act, so the estimate is an upper bound; friction during the impact takes 15-35 %.
+        bound = _momentum_slip_mm(sc, grip)
+        assert 0.6 * bound < travel < bound, (grip, travel, bound)
+        if grip == 60.0:
+            ep = [e for e in truth["slip_episodes"] if e["onset_us"] >= sc.drop.time_s * 1e6]
+            assert len(ep) == 1 and ep[0]["end_us"] - ep[0]["onset_us"] < 20_000, ep
 
 
 def test_raising_the_grip_stops_a_slip_in_closed_loop():

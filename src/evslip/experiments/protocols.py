@@ -489,12 +489,15 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("suppression", "Slip suppression in the complete manipulation task (Table IV)",
                "The 'manipulation' scenario closed loop (Sec. VI-B): caging at 2 %, a 5 cm lift "
                "that slips under caging, lift 45 cm, a fast 0.45 m move at 1 m/s, loading with "
-               "200 g, lowering with table contact, release. The runtime pipeline samples the "
+               "200 g, lowering to surface contact, release. The runtime pipeline samples the "
                "noise, grasps at the caging force, monitors with the feature-based detector "
                "(e-Harris, 0.5 ms) and sends the paper's fuzzy controller's force (input ranges "
                "of the shipped paper task: edges 0-150, corners 0-50) through the safety unit to "
-               "the simulated gripper until the release. Q_sm from the corner events of the last "
-               "20 ms frame with >= 20 corners after the grasp and of the last before release.",
+               "the simulated gripper until the release. Q_sm: the distance between the "
+               "marker's centroids from its detected corner points (clusters of corner events, "
+               "weighted equally) in the last 20 ms frame showing all its corners before the "
+               "lift and the last showing every corner still in view before the release, "
+               "beside the simulator's true displacement between the same instants.",
                "manipulation", 5, (), aggregate_suppression,
                conditions=(("vibration", {"led": False}),
                            ("vibration+illumination", {"led": True}))),

@@ -9,11 +9,30 @@ Model choices (and why):
 
 - Coulomb friction with elliptic cones (``cone="elliptic"``), the paper's friction cone
   (Eq. 1, ``sqrt(f_o^2 + f_t^2) <= mu f_n``). ``impratio`` makes the friction constraint much
-  stiffer than the normal one, which removes most of MuJoCo's soft-contact creep, and
-  ``noslip_iterations`` removes the rest, so the box holds exactly when ``2 mu F_n >= m g``
-  (tested within 2 %).
+  stiffer than the normal one, and the *noslip* pass (``noslip_iterations``, solved down to
+  ``noslip_tolerance``) makes a sticking contact rigid in shear: the box holds exactly when
+  ``2 mu F_n >= m g`` (tested within 2 %) and does not creep (< 0.05 um/s at a 3x margin).
 - Contacts are explicit ``<pair>`` elements (every geom has ``contype = conaffinity = 0``), so
-  each pair has exactly the friction stated here instead of MuJoCo's max-of-both rule.
+  each pair has exactly the friction stated here instead of MuJoCo's max-of-both rule. Pairs
+  do **not** inherit ``<default><geom>`` settings, so every pair states its own ``solref``,
+  ``solreffriction``, ``solimp``, ``margin`` and ``gap`` (:func:`pair_solver_params`).
+- Contact compliance: MuJoCo's soft contact is a spring-damper in the normal direction
+  (``solref`` time constant and damping ratio, ``solimp`` impedance); per contact point its
+  stiffness is ``K = imp^2 / ((1 - imp) dmax^2 tc^2 zeta^2 A)`` (``A`` the constraint-space
+  inverse inertia). With the defaults one 5 cm face (4 contact points) is 1.5e6 N/m: 3.3 um
+  of penetration at 5 N, the order of a real flat acrylic-on-plastic contact. Friction has no
+  position term (``aref = -b v``, ``b = 2 / (dmax tc)``), so once the noslip pass has made
+  the tangential acceleration equal to ``aref``, a sticking contact keeps no elastic
+  tangential offset: the real contact's few um of reversible micro-slip are not modelled.
+- Integrator: semi-implicit ``Euler`` with explicit damping (``eulerdamp`` off). MuJoCo sizes
+  the constraint forces against the plain mass matrix and applies implicit damping afterwards
+  (``implicitfast`` for the servo's ``kv``, ``Euler`` + ``eulerdamp`` for joint damping), so
+  implicit damping of the arm makes the fingers accelerate less than the contact solve
+  assumed: with ``implicitfast`` the grasped box slid along the fingers in proportion to
+  ``kv`` while the arm accelerated (2.5, 17.5, 33.6 um during the 50 cm lift of ``load`` at
+  ``kv`` = 0, 12, 24 N s/m, measured with MuJoCo's default pair solref). Explicit damping is
+  stable here by a wide margin (``dt c / m`` = 0.005 for the arm, 0.02 for a finger;
+  :class:`SceneParams` refuses more than 0.5).
 - The two fingers sit on slide joints coupled by a joint equality (a parallel jaw: one motor,
   symmetric fingers); each is pushed inwards by a motor whose force is the gripper's *actual*
   grip force (:mod:`evslip.sim.gripper` models the command-to-force lag).
@@ -51,7 +70,8 @@ class SceneParams:
         Mass of the box (not given in the paper). 0.2 kg: with ``mu = 0.7`` the paper's static
         holding force of 5 N per contact (Sec. V-A) carries 0.71 kg, so the box holds with a 3.6x
         margin, the 80 g / 200 g weights still hold statically, and their impact from 4-8 cm
-        makes the box slip (about 0.1-1 mm for 80 g, 7-30 mm for 200 g at 5 N, measured).
+        makes the box slip (2.0-3.3 mm for 80 g, 12-21 mm for 200 g at 5 N; 0.2-0.35 mm and
+        1.1-1.9 mm at 24 N; measured, docs/sim.md).
     friction_mu:
         Coulomb coefficient between the acrylic plates and the box (acrylic on wood or printed
         plastic is roughly 0.4-0.8; an assumption, the paper only says "empirically
@@ -72,10 +92,33 @@ class SceneParams:
         The dropped weight (paper: 0.08 kg and 0.2 kg, Sec. IV).
     timestep_s:
         Physics step; at most 0.5 ms (issue 6).
-    impratio, noslip_iterations:
-        MuJoCo solver settings that make static friction sharp (see the module docstring).
-    contact_timeconst_s:
-        ``solref`` time constant of the contacts (stiff, 4 physics steps).
+    impratio:
+        Ratio of the friction to the normal constraint impedance (elliptic cones): 20 makes the
+        main solver's friction nearly hard, so the noslip pass starts close to its answer
+        (held at a 3x margin the box creeps 1e-4 um/s; 2e-3 um/s with 1, measured).
+    noslip_iterations, noslip_tolerance:
+        The noslip pass re-solves the friction forces without regularisation, which removes
+        MuJoCo's soft-contact creep. It stops at ``noslip_tolerance`` (relative residual):
+        MuJoCo's default 1e-6 stops it after a couple of iterations and leaves 0.13 um/s of
+        creep at a 3x friction margin (1.8 um/s with MuJoCo's default pair solref); 1e-10
+        leaves 1e-4 um/s (measured, docs/sim.md). It converges in about 5 iterations; 20 is
+        the cap.
+    contact_timeconst_s, contact_dampratio:
+        ``solref`` of every contact pair (normal and friction, ``solreffriction``): the time
+        constant and damping ratio of the constraint's reference mass-spring-damper. 2 ms is
+        the stiffest MuJoCo keeps stable at the 0.5 ms step (it needs ``tc >= 2 dt``; 4 steps
+        leaves a margin) and gives a 5 cm face 1.5e6 N/m: 3.3 um of penetration at 5 N, as
+        for a real flat acrylic/plastic contact (a few um), instead of MuJoCo's default
+        (20 ms: 0.5 mm at 5 N, 2.5 mm at 40 N). Damping ratio 1 (critical): the contact
+        spring itself does not ring (contacts of acrylic, plastic and steel are lossy).
+        Friction's reference ``aref = -b v``, ``b = 2 / (dmax tc)``, damps any tangential
+        velocity of a sticking contact within ``1 / b`` = 1 ms.
+    contact_dmin, contact_dmax, contact_width_m:
+        ``solimp`` of every pair: the impedance (the fraction of the reference acceleration
+        the contact achieves) rises from ``dmin`` at touch to ``dmax`` at ``width`` of
+        penetration (midpoint 0.5, power 2). 0.95 sets the stiffness above (a 5-40 N grip
+        penetrates 3-27 um, where the impedance stays at 0.95: a linear spring); 0.99 at
+        0.5 mm stiffens the contact 5x for hard impacts (a steel weight landing on the box).
     """
 
     box_size_m: float = 0.05
@@ -92,12 +135,18 @@ class SceneParams:
     timestep_s: float = 0.0005
     impratio: float = 20.0
     noslip_iterations: int = 20
+    noslip_tolerance: float = 1e-10
     contact_timeconst_s: float = 0.002
+    contact_dampratio: float = 1.0
+    contact_dmin: float = 0.95
+    contact_dmax: float = 0.99
+    contact_width_m: float = 0.0005
 
     def __post_init__(self) -> None:
         positive = ("box_size_m", "box_mass_kg", "friction_mu", "table_mu", "finger_mass_kg",
                     "arm_mass_kg", "arm_stiffness_n_m", "weight_mass_kg", "timestep_s",
-                    "impratio", "contact_timeconst_s")
+                    "impratio", "noslip_tolerance", "contact_timeconst_s",
+                    "contact_dampratio", "contact_width_m")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0):
@@ -109,6 +158,27 @@ class SceneParams:
                               f"got {self.plate_half_m!r}")
         if self.arm_damping_ns_m < 0 or self.finger_damping_ns_m < 0:
             raise ConfigError("damping must be >= 0")
+        if not (isinstance(self.noslip_iterations, int) and self.noslip_iterations >= 1):
+            raise ConfigError(f"SceneParams.noslip_iterations must be an int >= 1 (the noslip "
+                              f"pass holds static friction), got {self.noslip_iterations!r}")
+        if not (0 < self.contact_dmin <= self.contact_dmax < 1):
+            raise ConfigError(f"SceneParams needs 0 < contact_dmin <= contact_dmax < 1, got "
+                              f"{self.contact_dmin!r}, {self.contact_dmax!r}")
+        # MuJoCo silently raises a time constant below 2 steps to 2 steps ("refsafe"): refuse
+        # it instead, so the parameter always means what it says.
+        if self.contact_timeconst_s < 2 * self.timestep_s - 1e-12:
+            raise ConfigError(f"SceneParams.contact_timeconst_s={self.contact_timeconst_s} is "
+                              f"below 2 timesteps ({2 * self.timestep_s} s)")
+        # Damping is integrated explicitly (see the module docstring): keep it far from the
+        # explicit stability limit dt c / m < 2.
+        for name, c, mass in (("arm_damping_ns_m", self.arm_damping_ns_m,
+                               self.arm_mass_kg + 2 * self.finger_mass_kg),
+                              ("finger_damping_ns_m", self.finger_damping_ns_m,
+                               self.finger_mass_kg)):
+            ratio = self.timestep_s * c / mass
+            if ratio > 0.5:
+                raise ConfigError(f"SceneParams.{name}={c} is too stiff for explicit damping at "
+                                  f"this timestep (dt c / m = {ratio:.2f} > 0.5)")
 
     @property
     def weight_size_m(self) -> float:
@@ -125,6 +195,39 @@ def _f(x: float) -> str:
     return repr(float(x))
 
 
+#: Friction of the pairs that only matter in passing (the weight landing on the box or the
+#: table, a plate scraping the table while lowering): rough assumptions (steel or acrylic on
+#: wood/PLA), not calibrated.
+AUX_FRICTION_MU = {("weight", "box"): 0.3, ("weight", "table"): 0.3,
+                   ("weight", "plate_cam"): 0.2, ("weight", "plate_ft"): 0.2,
+                   ("plate_cam", "table"): 0.3, ("plate_ft", "table"): 0.3}
+
+
+def contact_pairs(params: SceneParams = SceneParams()) -> dict[tuple[str, str], float]:
+    """Every contact pair of the scene, ``(geom1, geom2) -> mu`` (sliding friction)."""
+    return {("box", "plate_cam"): params.friction_mu, ("box", "plate_ft"): params.friction_mu,
+            ("box", "table"): params.table_mu, **AUX_FRICTION_MU}
+
+
+def pair_solver_params(params: SceneParams = SceneParams()) -> dict[str, tuple[float, ...]]:
+    """The solver attributes every ``<pair>`` states (pairs inherit no ``<default><geom>``).
+
+    ``margin = gap = 0``: a contact acts only while the bodies overlap, as a rigid plate
+    pushes nothing before it touches.
+    """
+    p = params
+    solref = (p.contact_timeconst_s, p.contact_dampratio)
+    return {"solref": solref, "solreffriction": solref,
+            "solimp": (p.contact_dmin, p.contact_dmax, p.contact_width_m, 0.5, 2.0),
+            "margin": (0.0,), "gap": (0.0,)}
+
+
+def _pair_xml(geom1: str, geom2: str, mu: float, solver: dict[str, tuple[float, ...]]) -> str:
+    attrs = " ".join(f'{k}="{" ".join(_f(v) for v in vals)}"' for k, vals in solver.items())
+    return (f'<pair geom1="{geom1}" geom2="{geom2}" condim="3" friction="{_f(mu)} {_f(mu)}" '
+            f'{attrs}/>')
+
+
 def scene_xml(params: SceneParams = SceneParams()) -> str:
     """The MJCF text of the scene (fingers touching the box, box on the table, weight parked).
 
@@ -138,12 +241,11 @@ def scene_xml(params: SceneParams = SceneParams()) -> str:
     hx, ht, hz = p.plate_half_m
     finger_y = a + ht  # finger body centre: plate inner face touching the box face
     w = p.weight_size_m / 2
-    tc = p.contact_timeconst_s
-    solref = f"{_f(tc)} 1"
-    solimp = "0.95 0.99 0.0005"
+    solver = pair_solver_params(p)
+    pairs = "\n    ".join(_pair_xml(g1, g2, mu, solver)
+                           for (g1, g2), mu in contact_pairs(p).items())
     kp = p.arm_stiffness_n_m
     kv = p.arm_damping_ns_m
-    mu = p.friction_mu
     hand_z = p.box_size_m + 0.06 + w
     # Plates taller than the box: lift their centre so they clear the table by 5 mm.
     plate_dz = max(0.0, hz - a + 0.005)
@@ -151,9 +253,11 @@ def scene_xml(params: SceneParams = SceneParams()) -> str:
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{_f(p.timestep_s)}" gravity="0 0 -9.81" cone="elliptic"
           impratio="{_f(p.impratio)}" noslip_iterations="{int(p.noslip_iterations)}"
-          integrator="implicitfast"/>
+          noslip_tolerance="{_f(p.noslip_tolerance)}" integrator="Euler">
+    <flag eulerdamp="disable"/>
+  </option>
   <default>
-    <geom contype="0" conaffinity="0" solref="{solref}" solimp="{solimp}"/>
+    <geom contype="0" conaffinity="0"/>
   </default>
   <worldbody>
     <geom name="table" type="box" size="0.6 0.6 0.02" pos="0 0 -0.02"/>
@@ -191,15 +295,7 @@ def scene_xml(params: SceneParams = SceneParams()) -> str:
     <body name="hand" mocap="true" pos="0 0 {_f(hand_z)}"/>
   </worldbody>
   <contact>
-    <pair geom1="box" geom2="plate_cam" condim="3" friction="{_f(mu)} {_f(mu)}"/>
-    <pair geom1="box" geom2="plate_ft" condim="3" friction="{_f(mu)} {_f(mu)}"/>
-    <pair geom1="box" geom2="table" condim="3" friction="{_f(p.table_mu)} {_f(p.table_mu)}"/>
-    <pair geom1="weight" geom2="box" condim="3" friction="0.3 0.3"/>
-    <pair geom1="weight" geom2="table" condim="3" friction="0.3 0.3"/>
-    <pair geom1="weight" geom2="plate_cam" condim="3" friction="0.2 0.2"/>
-    <pair geom1="weight" geom2="plate_ft" condim="3" friction="0.2 0.2"/>
-    <pair geom1="plate_cam" geom2="table" condim="3" friction="0.3 0.3"/>
-    <pair geom1="plate_ft" geom2="table" condim="3" friction="0.3 0.3"/>
+    {pairs}
   </contact>
   <equality>
     <joint name="jaw_coupling" joint1="grip_cam" joint2="grip_ft" polycoef="0 1 0 0 0"/>

@@ -291,8 +291,14 @@ class Simulation:
                                "onset_hold_us": self.thresholds.onset_hold_us,
                                "end_mm_s": self.thresholds.end_mm_s,
                                "end_hold_us": self.thresholds.end_hold_us,
-                               "speed": "marker-centre speed relative to the camera finger in "
-                                        "the plate plane + |omega| * half box edge"},
+                               "onset_disp_mm": self.thresholds.onset_disp_mm,
+                               "contact_gap_mm": self.thresholds.contact_gap_mm,
+                               "speed": "marker-centre speed relative to the finger pads in "
+                                        "the plate plane + |omega| * half box edge, while "
+                                        "the fingers are driven closed and the marker face "
+                                        "is within contact_gap_mm of the camera plate; a "
+                                        "slip needs onset_disp_mm of displacement relative "
+                                        "to the pads"},
             "sampling_us": [0, round(sc.sampling_s * 1e6)],
             "phases": [{"name": ph.name, "start_us": round(ph.start_s * 1e6),
                         "end_us": round(ph.end_s * 1e6)} for ph in sc.phases],
@@ -349,20 +355,22 @@ class Simulation:
         vx, vz, wy = scene.slip_velocity()
         vx_mm, vy_mm = vx * 1e3, -vz * 1e3
         normal_cam = scene.normal_force("cam")
-        speed = math.hypot(vx_mm, vy_mm) + abs(wy) * self._box_half_mm
-        if normal_cam < self.thresholds.contact_n:
-            speed = 0.0  # no contact, no slip (see evslip.sim.truth)
-        slipping = self.tracker.update(t_us, speed)
         offset, _ = scene.marker_pose()
+        gap_mm = offset[1] * 1e3
         g = self.gripper
+        actual = -OPEN_FORCE_N if self._released else g.actual_n
+        # Grasped: the fingers are driven closed and the face is at the plate, whatever the
+        # momentary normal force (see evslip.sim.truth).
+        grasped = actual > 0 and abs(gap_mm) <= self.thresholds.contact_gap_mm
+        speed = math.hypot(vx_mm, vy_mm) + abs(wy) * self._box_half_mm if grasped else 0.0
+        slipping = self.tracker.update(t_us, speed, (x_mm, y_mm, theta * self._box_half_mm))
         box_z = float(scene.data.xpos[scene.body_box, 2])
         cmd_pct = 0.0 if self._released else g.percent
         cmd_n = 0.0 if self._released else g.commanded_n
-        actual = -OPEN_FORCE_N if self._released else g.actual_n
         self._pending_truth.append((
-            t_us, self.scenario.phase_at(t_us * 1e-6), x_mm, y_mm, theta, offset[1] * 1e3,
+            t_us, self.scenario.phase_at(t_us * 1e-6), x_mm, y_mm, theta, gap_mm,
             vx_mm, vy_mm, wy, speed, slipping, cmd_pct, cmd_n, actual,
-            normal_cam, scene.normal_force("ft"), box_z))
+            normal_cam, scene.normal_force("ft"), box_z, grasped))
         while self._next_ft_us <= t_us:
             f, tq = scene.plate_wrench("ft")
             reading = self.ft_sensor.measure(f, tq)
