@@ -12,6 +12,7 @@ come first); append instead, or use the ```evslip-ros`` launcher, which calls th
 from __future__ import annotations
 
 import http.client
+import importlib.util
 import os
 import sys
 import xmlrpc.client
@@ -46,9 +47,11 @@ def import_rospy() -> ModuleType:
         return rospy
     except ImportError:
         pass
-    for path in ros_paths():
+    paths = ros_paths()
+    for path in paths:
         if path not in sys.path:
             sys.path.append(path)
+    _prefer_ros1_interfaces(paths)
     try:
         import rospy
     except ImportError as exc:
@@ -58,6 +61,33 @@ def import_rospy() -> ModuleType:
                     "EVSLIP_ROS_PYTHONPATH to point elsewhere)",)
         raise err from exc
     return rospy
+
+
+def _prefer_ros1_interfaces(paths: list[str]) -> None:
+    """Import the ROS 1 message / service packages of ``paths`` under their names when the venv
+    has packages of the same names: the ROS 2 wheels of ``evslip[ros2]`` install ``std_msgs``,
+    ``geometry_msgs``, ``rosgraph_msgs``, ``std_srvs``... (ROS 2 interfaces) into the venv,
+    which comes first on ``sys.path`` and would shadow Debian's ROS 1 ones (rospy itself imports
+    ``rosgraph_msgs.msg.Log``). A ROS 1 process needs only the ROS 1 ones."""
+    for path in paths:
+        for folder in sorted(Path(path).glob("*_msgs")) + sorted(Path(path).glob("*_srvs")):
+            name = folder.name
+            init = folder / "__init__.py"
+            if name in sys.modules or not init.is_file():
+                continue
+            found = importlib.util.find_spec(name)
+            if found is None or found.origin == str(init):
+                continue  # nothing shadows it
+            spec = importlib.util.spec_from_file_location(
+                name, init, submodule_search_locations=[str(folder)])
+            if spec is None or spec.loader is None:
+                continue
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            try:
+                spec.loader.exec_module(module)
+            except Exception:  # noqa: BLE001 - leave the name to the normal import
+                del sys.modules[name]
 
 
 def rospy_available() -> bool:

@@ -3,7 +3,7 @@
 Debian ships no ``dvs_msgs``, ``baxter_core_msgs`` or (by default) ``std_srvs`` Python package,
 so the classes are generated at run time from their definitions with ``genpy.dynamic``. The
 MD5 sums ROS computes from these texts are those of the original packages (checked by the
-tests: ``dvs_msgs/EventArray`` ``5e8beee5...``, ``baxter_core_msgs/EndEffectorCommand``
+tests: ``dvs_msgs/EventArray`` ``5e8beee5...``, ``event_camera_msgs/EventPacket`` ``8a6101b3...``, ``baxter_core_msgs/EndEffectorCommand``
 ``c003234e...``, ``std_srvs/Trigger`` ``937c9679...``), so the node talks to the real drivers,
 Baxter's gripper and ``rosservice call`` unchanged.
 
@@ -38,6 +38,23 @@ string frame_id
 ================================================================================
 MSG: dvs_msgs/Event
 """ + DVS_EVENT
+
+#: ros-event-camera ``event_camera_msgs/EventPacket`` (metavision_driver, libcaer_driver; ROS 1).
+EVENT_PACKET = """\
+Header header
+uint32 height
+uint32 width
+uint64 seq
+uint64 time_base
+string encoding
+bool is_bigendian
+uint8[] events
+================================================================================
+MSG: std_msgs/Header
+uint32 seq
+time stamp
+string frame_id
+"""
 
 #: ``baxter_core_msgs/EndEffectorCommand`` (baxter_common), the gripper command topic's type.
 BAXTER_END_EFFECTOR_COMMAND = """\
@@ -97,6 +114,7 @@ def message_class(name: str) -> type:
     texts = {
         "dvs_msgs/EventArray": DVS_EVENT_ARRAY,
         "dvs_msgs/Event": DVS_EVENT,
+        "event_camera_msgs/EventPacket": EVENT_PACKET,
         "baxter_core_msgs/EndEffectorCommand": BAXTER_END_EFFECTOR_COMMAND,
         "evslip_msgs/SlipWindow": EVSLIP_SLIP_WINDOW,
     }
