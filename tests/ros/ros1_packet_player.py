@@ -38,7 +38,7 @@ def main() -> int:
 
     bag = rosbag.Bag(args.bag)
     raws, md5, full_text = [], None, ""
-    for _, (datatype, data, md5sum, _pos, pytype), _t in bag.read_messages(args.topic, raw=True):
+    for _, (_type, data, md5sum, _pos, pytype), _t in bag.read_messages(args.topic, raw=True):
         raws.append(bytes(data))
         md5 = md5sum
         full_text = getattr(pytype, "_full_text", "")

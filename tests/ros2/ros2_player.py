@@ -16,7 +16,9 @@ started with them). ``PLAN``::
                {"wait_window_end": T},                     # until a window ending >= T is in
                {"wait_windows": N}, {"wait_faults": N}, {"wait_stage": "DONE", "count": 1},
                {"sleep": S},
-               {"wait_forward": N}]}                      # forward_command messages
+               {"wait_forward": N},                       # forward_command messages
+               {"wait_goals": N}]}                        # goals of the action server
+     "action_server": "/gripper_controller/gripper_cmd"   # control_msgs GripperCommand
 
 It subscribes before it publishes (and waits until the node's subscription matches); every wait
 is for a state, bounded by ``timeout_s`` in all. ``OUT`` gets ``windows`` (the values of each
@@ -109,6 +111,22 @@ def main() -> int:
     if plan.get("forward_topic"):
         subs.append(node.create_subscription(Float64MultiArray, plan["forward_topic"], keep(
             "forward", lambda m: list(m.data)), 100))
+    servers = []
+    if plan.get("action_server"):  # a gripper_controllers/GripperActionController stand-in
+        from control_msgs.action import GripperCommand
+        from rclpy.action import ActionServer
+
+        def execute(handle):
+            cmd = handle.request.command
+            with lock:
+                got["goals"].append([cmd.position, cmd.max_effort])
+            handle.succeed()
+            result = GripperCommand.Result()
+            result.position, result.effort, result.reached_goal = cmd.position, cmd.max_effort, True
+            return result
+
+        got["goals"] = []
+        servers.append(ActionServer(node, GripperCommand, plan["action_server"], execute))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spinning = threading.Event()
@@ -177,13 +195,10 @@ def main() -> int:
                 t0_wall = time.perf_counter()
                 t0_ev = frames[a][0] if a < len(frames) else 0
                 for t_last, raw in frames[a:b]:
-                    if pace:
-                        due = t0_wall + (t_last - t0_ev) / 1e6 / pace
-                        while True:
-                            left = due - time.perf_counter()
-                            if left <= 0:
-                                break
-                            time.sleep(min(left, 0.0005) if left > 0.002 else 0)
+                    if pace:  # (sleeps only: no spinning beside the node on a small machine)
+                        left = t0_wall + (t_last - t0_ev) / 1e6 / pace - time.perf_counter()
+                        if left > 0:
+                            time.sleep(left)
                     if shift_ns:  # a restarted driver: later time bases (EventPacket)
                         msg = deserialize_message(raw, EventType)
                         msg.time_base += shift_ns
@@ -210,6 +225,9 @@ def main() -> int:
             elif "wait_faults" in step:
                 n = int(step["wait_faults"])
                 wait_for(lambda n=n: len(got["faults"]) >= n, f"{n} fault reports")
+            elif "wait_goals" in step:
+                n = int(step["wait_goals"])
+                wait_for(lambda n=n: len(got["goals"]) >= n, f"{n} gripper action goals")
             elif "wait_forward" in step:
                 n = int(step["wait_forward"])
                 wait_for(lambda n=n: len(got["forward"]) >= n, f"{n} gripper commands")

@@ -357,7 +357,8 @@ def test_node_matches_evslip_run(tmp_path, case, request):
 
 @needs_ros2
 def test_services_faults_and_restart(tmp_path):
-    """External task: services drive the stages; a corrupt packet, a stop and a restart."""
+    """External task: services drive the stages; a corrupt packet, a stop and a restart; the
+    grasp command goes to a control_msgs/action/GripperCommand server."""
     folder = DATA / "test_events_2"
     if not folder.is_dir():
         pytest.skip(f"{folder} is not there (../shared/data)")
@@ -394,9 +395,12 @@ def test_services_faults_and_restart(tmp_path):
             {"call": "recalibrate"}, {"wait_stage": "SAMPLING", "count": 2},
             {"call": "stop"}, {"wait_stage": "DONE"},
         ]}
+    plan["action_server"] = "/gripper_controller/gripper_cmd"
+    plan["steps"].insert(plan["steps"].index({"wait_stage": "GRASPING"}) + 1, {"wait_goals": 1})
     params = {"task": "external", "min_force_pct": 12.5, "stall_timeout_s": 0.05,
-              "log": str(tmp_path / "node_run.h5"), "gripper": "topic",
-              "gripper_topic": "/test/grip"}
+              "log": str(tmp_path / "node_run.h5"), "gripper": "action",
+              "gripper_action": "/gripper_controller/gripper_cmd", "gripper_scale": 2.0,
+              "gripper_offset": 1.0, "gripper_position": 0.01}
     got, code = run_node(tmp_path, params, plan)
     assert code == 0, _outputs(tmp_path)
     calls = got["calls"]
@@ -419,8 +423,10 @@ def test_services_faults_and_restart(tmp_path):
     assert stages[:3] == [1, 2, 3] and stages[-1] == 4 and 1 in stages[3:]  # recalibrated
     assert got["stage"][:4] == ["IDLE", "SAMPLING", "GRASPING", "MONITORING"]
     assert got["stage"][-1] == "DONE"
-    # the grasp command went to the gripper topic (and ~/grip_force)
+    # the grasp command went to the GripperCommand action (max_effort = 12.5 * 2 + 1) and to
+    # ~/grip_force
     assert got["force"][0] == pytest.approx(12.5)
+    assert got["goals"][0] == pytest.approx([0.01, 26.0])
     # the stall: windows closed by the wall clock between the two halves, empty, never slip
     win = run.windows
     (shift_ns,) = got["shifts"]

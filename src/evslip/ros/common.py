@@ -115,6 +115,8 @@ PARAMS: tuple[Param, ...] = (
     Param("qos_reliability", str, "best_effort", "event subscription: best_effort (the drivers' "
           "sensor-data QoS) or reliable", ros1=False),
     Param("qos_depth", int, 1000, "event subscription: history depth", ros1=False),
+    Param("executor", str, "single", "rclpy executor: single (SingleThreadedExecutor) or events "
+          "(rclpy.experimental.EventsExecutor: less overhead per message)", ros1=False),
     Param("latency_every", int, 2000, "publish the latency summary every this many windows",
           ros1=True),
 )

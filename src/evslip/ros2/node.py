@@ -402,7 +402,17 @@ def main(argv: list[str] | None = None) -> int:
             node.get_logger().error(f"evslip: {exc}")
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        executor = SingleThreadedExecutor()
+        kind = wiring.params["executor"]
+        if kind == "events":
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        elif kind == "single":
+            executor = SingleThreadedExecutor()
+        else:
+            node.get_logger().error(f"evslip: executor must be single or events, got {kind!r}")
+            print(f"error: executor must be single or events, got {kind!r}", file=sys.stderr)
+            return 2
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
