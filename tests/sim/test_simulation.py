@@ -101,3 +101,19 @@ def test_keyed_led_light_gives_the_events_of_exact_light():
     h_exact = np.histogram(exact["t"], bins=16, range=(1_000_000, 1_600_000))[0]
     h_keyed = np.histogram(keyed["t"], bins=16, range=(1_000_000, 1_600_000))[0]
     assert np.abs(h_keyed - h_exact).max() <= 0.02 * h_exact.max() + 5
+
+
+def test_the_gripper_opens_at_its_microsecond():
+    """Script times compare in whole microseconds: 1201000 * 1e-6 < 1.201 in floating point,
+    so a float comparison opened the gripper a step (0.5 ms) late."""
+    import dataclasses
+
+    release_us = 1_201_000
+    assert release_us * 1e-6 < release_us / 1e6  # the case
+    sc = dataclasses.replace(make_scenario("noise", seed=1, duration_s=1.5, led=False),
+                             release_s=release_us / 1e6)
+    sim = Simulation(sc, seed=1, vision=False)
+    before = sim.advance_to(release_us).truth_rows
+    assert before["grip_actual_n"][-1] > 0
+    rows = sim.advance_to(release_us + 500).truth_rows
+    assert rows["grip_actual_n"][-1] < 0  # opening in the step starting at release_us

@@ -307,8 +307,10 @@ def _held(run: Mapping[str, Any]) -> bool:
         return False
     last = rows[-1]
     half_mm = run["simulation"].scenario.scene.box_size_m / 2 * 1e3
+    # "grasped" (fingers driven closed, marker face at the camera plate) rather than the
+    # momentary normal force, which MuJoCo's plate chatter can zero in a step (docs/sim.md)
     return bool(abs(float(last["x_mm"])) < half_mm and abs(float(last["y_mm"])) < half_mm
-                and float(last["normal_cam_n"]) > 0.05)
+                and bool(last["grasped"]))
 
 
 def task_series(run: Mapping[str, Any]) -> dict:

@@ -229,7 +229,7 @@ class Simulation:
             t = self._t_us  # the past cannot be changed: apply at the earliest possible time
         self.gripper.command(value, t * 1e-6)
         release_s = self.scenario.release_s
-        if release_s is not None and t * 1e-6 >= release_s:
+        if release_s is not None and t >= round(release_s * 1e6):
             self._release_cancelled = True
             self._released = False
 
@@ -328,14 +328,16 @@ class Simulation:
         dt = scene.timestep_s
         t_s = self._t_us * 1e-6
         force = self.gripper.step(t_s, dt)
-        if sc.release_s is not None and t_s >= sc.release_s and not self._release_cancelled:
+        # whole microseconds: in floating point t_s >= release_s could hold a step late
+        if (sc.release_s is not None and self._t_us >= round(sc.release_s * 1e6)
+                and not self._release_cancelled):
             self._released = True
         scene.set_grip_force(-OPEN_FORCE_N if self._released else force)
         pos, vel = sc.arm_offset(t_s + dt)
         vpos, vvel = self._vibration(t_s + dt)
         scene.set_arm_target(self._base_position() + pos + vpos, vel + vvel)
         if sc.drop is not None and not scene.weight_released:
-            if t_s >= sc.drop.time_s:
+            if self._t_us >= round(sc.drop.time_s * 1e6):
                 scene.release_weight()
             else:
                 scene.hold_weight_at(self._hand_target())
