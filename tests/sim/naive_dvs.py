@@ -227,20 +227,28 @@ class NaiveDvs:
             wake = min(wake, t1 + (px.th_on - (lp1 - base)) / slope)
         px.wake = wake
 
-    def process(self, lum, t_us, dirty=None, read_due=False):
+    def process(self, lum, t_us, dirty=None, read_due=False, dirty_runs=None):
         lum = np.asarray(lum, dtype=np.float32)
         if self.t_prev is None:
             self._init(lum, float(t_us))
             self.t_prev = t_us
             return np.empty(0, dtype=EVENT_DTYPE)
         y0, y1, x0, x1 = (0, self.height, 0, self.width) if dirty is None else dirty
+        inside = np.zeros((self.height, self.width), dtype=bool)
+        if dirty_runs is None:
+            inside[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)] = True
+        else:
+            row_ptr, rx0, rx1 = dirty_runs
+            for y in range(self.height):
+                for j in range(row_ptr[y], row_ptr[y + 1]):
+                    inside[y, rx0[j]:rx1[j]] = True
         fired = []
         for y in range(self.height):
             for x in range(self.width):
                 i = y * self.width + x
                 px = self.px[i]
                 due = px.wake <= t_us
-                if y0 <= y < y1 and x0 <= x < x1:
+                if inside[y, x]:
                     v = float(lum[y, x])
                     if (due or not v >= px.lo + px.dv * t_us
                             or not v <= px.hi + px.dv * t_us):

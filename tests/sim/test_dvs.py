@@ -239,6 +239,69 @@ def test_kernel_matches_the_plain_twin(preset, overrides, read_due):
     assert np.abs(a["t"] - b["t"]).max() <= 1
 
 
+def _random_runs(rng, g):
+    """Sorted, disjoint runs per row (CSR), some rows empty."""
+    row_ptr, x0, x1 = [0], [], []
+    for _ in range(g.height):
+        cuts = np.sort(rng.choice(g.width + 1, size=2 * int(rng.integers(0, 3)), replace=False))
+        for a, b in cuts.reshape(-1, 2):
+            x0.append(a)
+            x1.append(b)
+        row_ptr.append(len(x0))
+    return (np.array(row_ptr, np.int64), np.array(x0, np.int64), np.array(x1, np.int64))
+
+
+@pytest.mark.parametrize("preset,overrides,read_due", [
+    ("clean", {}, False),
+    ("davis240c", dict(leak_rate_hz=20.0, shot_noise_rate_hz=30.0, hot_pixel_fraction=0.1),
+     True),
+    ("noisy", dict(leak_rate_hz=5.0), False),
+])
+def test_kernel_matches_the_plain_twin_with_dirty_runs(preset, overrides, read_due):
+    """Frames read only in runs (pixels outside keep their input, or with read_due read it
+    when due), mixed with box and full frames."""
+    g = SensorGeometry(12, 8)
+    p = get_dvs_params(preset, **overrides)
+    model, twin = DvsPixelModel(p, g, seed=3), NaiveDvs(DvsPixelModel(p, g, seed=3))
+    frames, times = _moving_scene(g, n_frames=150)
+    rng = np.random.default_rng(4)
+    a_all, b_all = [], []
+    for s, (f, t) in enumerate(zip(frames, times, strict=True)):
+        kw = {}
+        if s and s % 5:
+            kw = dict(dirty_runs=_random_runs(rng, g), read_due=read_due)
+        elif s and s % 10 == 5:
+            kw = dict(dirty=(0, 8, 0, 6), read_due=read_due)
+        a_all.append(model.process(f, t, **kw))
+        b_all.append(twin.process(f, t, **kw))
+    a, b = np.concatenate(a_all), np.concatenate(b_all)
+    assert len(a) > 50 and len(a) == len(b)
+    for name in ("x", "y", "p"):
+        np.testing.assert_array_equal(a[name], b[name])
+    assert np.abs(a["t"] - b["t"]).max() <= 1
+
+
+def test_runs_covering_the_box_give_the_box_events():
+    g = SensorGeometry(16, 12)
+    p = get_dvs_params("davis240c", leak_rate_hz=20.0, shot_noise_rate_hz=30.0)
+    frames, times = _moving_scene(g, n_frames=100)
+    y0, y1, x0, x1 = 2, 11, 0, 9  # the edge moves from x = 2 to 7
+    row_ptr = np.array([0] * (y0 + 1) + list(range(1, y1 - y0 + 1)) + [y1 - y0] * (g.height - y1),
+                       np.int64)
+    runs = (row_ptr, np.full(y1 - y0, x0, np.int64), np.full(y1 - y0, x1, np.int64))
+    box, run = DvsPixelModel(p, g, seed=5), DvsPixelModel(p, g, seed=5)
+    a = [box.process(frames[0], times[0])]
+    b = [run.process(frames[0], times[0])]
+    for f, t in zip(frames[1:], times[1:], strict=True):
+        a.append(box.process(f, t, dirty=(y0, y1, x0, x1)))
+        b.append(run.process(f, t, dirty_runs=runs))
+    assert np.concatenate(a).tobytes() == np.concatenate(b).tobytes()
+    with pytest.raises(SimulationError):
+        run.process(frames[0], times[-1] + 1, dirty_runs=(row_ptr[:-1], runs[1], runs[2]))
+    with pytest.raises(SimulationError):
+        run.process(frames[0], times[-1] + 2, dirty_runs=(row_ptr, runs[1], runs[2] + 20))
+
+
 @settings(max_examples=15, deadline=None)
 @given(st.lists(st.integers(1, 40_000), min_size=1, max_size=25, unique=True))
 def test_static_scene_noise_does_not_depend_on_frame_times(cuts):

@@ -110,6 +110,66 @@ def test_incremental_render_equals_fresh_render_and_reports_dirty_box():
     assert r.dirty_bbox is None  # same pose, nothing redrawn
 
 
+def _run_mask(runs, shape):
+    row_ptr, x0, x1 = runs
+    mask = np.zeros(shape, dtype=bool)
+    for y in range(shape[0]):
+        for j in range(row_ptr[y], row_ptr[y + 1]):
+            mask[y, x0[j]:x1[j]] = True
+    return mask
+
+
+@pytest.mark.parametrize("shape", ["square", "circle", "triangle", "texture"])
+def test_incremental_renders_of_any_pose_sequence_equal_fresh_renders(shape):
+    """Sub-pixel steps (redrawn sparsely, along the edges), at the border too, jumps that
+    overlap the old box partly or not at all, out of view and back: always bit-identical to
+    a fresh render, and the reported runs / box hold every changed pixel."""
+    r = MarkerRenderer(CAM, shape, size_mm=8.0)
+    fresh = MarkerRenderer(CAM, shape, size_mm=8.0)
+    buf = np.empty(CAM.geometry.shape, dtype=np.float32)
+    rng = np.random.default_rng(11)
+    pose = np.array([0.0, 0.0, 0.1])
+    r.render(*pose, out=buf)
+    sparse = 0
+    for k in range(120):
+        kind = k % 12
+        if kind < 8:
+            scale = (1e-6, 1e-4, 1e-2)[kind % 3]
+            pose = pose + rng.normal(0, scale, 3) * [1, 1, 0.1]   # sub-pixel creep
+        elif kind == 8:
+            pose = pose + rng.uniform(-3, 3, 3)             # jump, boxes overlap or not
+        elif kind == 9:
+            pose = np.array([rng.choice([-1, 1]) * 30.0, 0.0, 0.0])  # out of view
+        elif kind == 10:
+            pose = np.array([13.5 * rng.choice([-1, 1]), rng.uniform(-9, 9), 0.3])  # border
+        else:
+            pose = rng.uniform([-8, -6, -3], [8, 6, 3])     # back, maybe at the border
+        before = buf.copy()
+        r.render(*pose, out=buf)
+        np.testing.assert_array_equal(buf, fresh.render(*pose))
+        changed = buf != before
+        if r.dirty_runs is not None:
+            sparse += 1
+            assert not np.any(changed & ~_run_mask(r.dirty_runs, buf.shape))
+        if changed.any():
+            y0, y1, x0, x1 = r.dirty_bbox
+            idx = np.argwhere(changed)
+            assert idx[:, 0].min() >= y0 and idx[:, 0].max() < y1
+            assert idx[:, 1].min() >= x0 and idx[:, 1].max() < x1
+    assert sparse >= 60
+
+
+def test_sparse_redraw_recomputes_only_the_edges():
+    r = MarkerRenderer(CAM, "square", size_mm=12.0)
+    buf = np.empty(CAM.geometry.shape, dtype=np.float32)
+    r.render(0.3, -0.2, 0.0, out=buf)
+    r.render(0.3 + 1e-5, -0.2 + 1e-5, 0.0, out=buf)  # 1e-4 px
+    assert r.dirty_runs is not None
+    n = _run_mask(r.dirty_runs, buf.shape).sum()
+    y0, y1, x0, x1 = r.dirty_bbox
+    assert n < 0.15 * (y1 - y0) * (x1 - x0)  # a ring a few pixels wide, not the box
+
+
 def test_marker_out_of_view_leaves_the_face():
     r = MarkerRenderer(CAM, "circle", size_mm=5.0)
     img = r.render(100.0, 0.0, 0.0)

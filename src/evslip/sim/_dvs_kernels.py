@@ -175,11 +175,13 @@ def init_pixels(lum, t0, st_f, scan, st_i, par, leak_phase):
 
 
 @njit(cache=True)
-def step_frame(lum, t0, t1, y0, y1, x0, x1, read_due, st_f, scan, st_i, rng, par, row_wake,
-               todo, out_t, out_i, out_p, out_s):
+def step_frame(lum, t0, t1, y0, y1, x0, x1, read_due, use_runs, row_ptr, run_x0, run_x1, st_f,
+               scan, st_i, rng, par, row_wake, todo, out_t, out_i, out_p, out_s):
     """Advance the whole array from the previous frame time ``t0`` to ``t1`` (new frame ``lum``).
 
-    Only pixels inside ``[y0, y1) x [x0, x1)`` read ``lum``; the others keep their input,
+    Only pixels inside ``[y0, y1) x [x0, x1)`` read ``lum`` - with ``use_runs``, only those in
+    the runs ``[run_x0[j], run_x1[j])`` of row ``y`` for ``j`` in ``row_ptr[y]:row_ptr[y+1]``
+    (sorted, disjoint) -; the others keep their input,
     except, with ``read_due``, those due for an update (``lum`` must then be valid there).
     A pixel is updated when its input left its tolerance band or when an event may be due
     (``wake <= t1``: noise, the end of a refractory period, or its photoreceptor's hull
@@ -197,55 +199,59 @@ def step_frame(lum, t0, t1, y0, y1, x0, x1, read_due, st_f, scan, st_i, rng, par
     hi_row = scan[S_HI]
     dv_row = scan[S_DV]
     for y in range(height):
-        in_rows = y >= y0 and y < y1
-        if not in_rows and row_wake[y] > t1:
+        # the row's read segments: the box's columns, or its runs
+        if use_runs:
+            r0 = row_ptr[y]
+            r1 = row_ptr[y + 1]
+        else:
+            r0 = 0
+            r1 = 1 if (y >= y0 and y < y1 and x1 > x0) else 0
+        due_row = row_wake[y] <= t1
+        if r1 <= r0 and not due_row:
             continue
         base_i = y * width
-        if row_wake[y] <= t1:
-            # something outside the dirty box may be due: scan the row, recompute its bound
-            xa, xb = 0, width
-            rw = math.inf
-        else:
-            # nothing outside the box is due; its pixels keep contributing the old bound
-            xa, xb = x0, x1
-            rw = row_wake[y]
-        # the row in up to three runs: outside the box, inside it, outside again
-        if in_rows:
-            ca, cb = max(xa, x0), min(xb, x1)
-        else:
-            ca, cb = xb, xb
-        for x in range(xa, ca):
-            i = base_i + x
-            wake = wake_row[i]
-            if wake <= t1:
-                # negative: input unchanged (held), unless due pixels read the frame
-                todo[count] = i if read_due else -1 - i
-                count += 1
-            elif wake < rw:
-                rw = wake
-        for x in range(ca, cb):
-            # branch-free: always write the candidate, advance the count if it is due
-            i = base_i + x
-            v = float(lum[y, x])
-            wake = wake_row[i]
-            dv = dv_row[i] * t1
-            keep = (v >= lo_row[i] + dv) & (v <= hi_row[i] + dv) & (v >= 0.0) & (wake > t1)
-            todo[count] = i
-            if keep:
-                rw = min(rw, wake)
+        # due: something outside the read segments may be due, so scan the whole row and
+        # recompute its bound; else only the segments, and the pixels outside keep
+        # contributing the old bound
+        rw = math.inf if due_row else row_wake[y]
+        xo = 0
+        for r in range(r0, r1 + 1):
+            if r < r1:
+                if use_runs:
+                    ca = run_x0[r]
+                    cb = run_x1[r]
+                else:
+                    ca = x0
+                    cb = x1
             else:
-                if not (v >= 0.0 and v < math.inf):
-                    # invalid input: report before any state changed
-                    return out_t, out_i, out_p, out_s, -1 - i
-                count += 1
-        for x in range(max(cb, ca), xb):
-            i = base_i + x
-            wake = wake_row[i]
-            if wake <= t1:
-                todo[count] = i if read_due else -1 - i
-                count += 1
-            elif wake < rw:
-                rw = wake
+                ca = width  # after the last segment: the rest of the row
+                cb = width
+            if due_row:
+                for x in range(xo, ca):
+                    i = base_i + x
+                    wake = wake_row[i]
+                    if wake <= t1:
+                        # negative: input unchanged (held), unless due pixels read the frame
+                        todo[count] = i if read_due else -1 - i
+                        count += 1
+                    elif wake < rw:
+                        rw = wake
+            for x in range(ca, cb):
+                # branch-free: always write the candidate, advance the count if it is due
+                i = base_i + x
+                v = float(lum[y, x])
+                wake = wake_row[i]
+                dv = dv_row[i] * t1
+                keep = (v >= lo_row[i] + dv) & (v <= hi_row[i] + dv) & (v >= 0.0) & (wake > t1)
+                todo[count] = i
+                if keep:
+                    rw = min(rw, wake)
+                else:
+                    if not (v >= 0.0 and v < math.inf):
+                        # invalid input: report before any state changed
+                        return out_t, out_i, out_p, out_s, -1 - i
+                    count += 1
+            xo = cb
         row_wake[y] = rw
     if read_due:
         for j in range(count):
@@ -501,6 +507,23 @@ def update_listed(lum, todo, j0, count, t_from, t1, st_f, scan, st_i, rng, par, 
         if wake < row_wake[y]:
             row_wake[y] = wake
     return count, n, n
+
+
+@njit(cache=True)
+def runs_valid(row_ptr, run_x0, run_x1, width):
+    """Whether the CSR runs are well formed: ``row_ptr`` non-decreasing from 0 up to at most
+    ``len(run_x0)``, every run inside ``[0, width]`` and sorted, disjoint within its row."""
+    if row_ptr[0] != 0 or row_ptr[row_ptr.shape[0] - 1] > run_x0.shape[0]:
+        return False
+    for y in range(row_ptr.shape[0] - 1):
+        if row_ptr[y + 1] < row_ptr[y]:
+            return False
+        prev = 0
+        for j in range(row_ptr[y], row_ptr[y + 1]):
+            if run_x0[j] < prev or run_x1[j] < run_x0[j] or run_x1[j] > width:
+                return False
+            prev = run_x1[j]
+    return True
 
 
 @njit(cache=True)

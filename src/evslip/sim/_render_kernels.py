@@ -139,12 +139,9 @@ def blend_coverage(out, acc, u0, v0, face, marker):
 
 
 @njit(cache=True)
-def draw_polygon(out, verts, x_mm, y_mm, cos_t, sin_t, cx, cy, inv_mm_per_px, face, marker):
-    """Rotate/translate the marker polygon ``verts`` (mm, own frame), project and draw it.
-
-    Returns the drawn bounding box ``(y0, y1, x0, x1)``, clipped to ``out`` (empty when the
-    marker is out of view).
-    """
+def polygon_image(verts, x_mm, y_mm, cos_t, sin_t, cx, cy, inv_mm_per_px):
+    """Image coordinates ``(us, vs)`` of the marker polygon ``verts`` (mm, own frame) at a
+    pose."""
     n = verts.shape[0]
     us = np.empty(n)
     vs = np.empty(n)
@@ -153,6 +150,17 @@ def draw_polygon(out, verts, x_mm, y_mm, cos_t, sin_t, cx, cy, inv_mm_per_px, fa
         ym = y_mm + sin_t * verts[k, 0] + cos_t * verts[k, 1]
         us[k] = cx + xm * inv_mm_per_px
         vs[k] = cy + ym * inv_mm_per_px
+    return us, vs
+
+
+@njit(cache=True)
+def draw_polygon(out, verts, x_mm, y_mm, cos_t, sin_t, cx, cy, inv_mm_per_px, face, marker):
+    """Rotate/translate the marker polygon ``verts`` (mm, own frame), project and draw it.
+
+    Returns the drawn bounding box ``(y0, y1, x0, x1)``, clipped to ``out`` (empty when the
+    marker is out of view).
+    """
+    us, vs = polygon_image(verts, x_mm, y_mm, cos_t, sin_t, cx, cy, inv_mm_per_px)
     umin = int(math.floor(us.min()))
     umax = int(math.ceil(us.max()))
     vmin = int(math.floor(vs.min()))
@@ -169,18 +177,12 @@ def draw_polygon(out, verts, x_mm, y_mm, cos_t, sin_t, cx, cy, inv_mm_per_px, fa
 
 
 @njit(cache=True)
-def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, face):
-    """Exact area-weighted rendering of a rotated texture of square texels into ``out``.
+def texture_frame(tcols, trows, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v):
+    """Where the texel grid lands: grid point ``(a, b)`` is at ``o + a A + b B`` in the image.
 
-    ``texture`` (rows, cols) holds reflectances; its centre sits at image point ``(cu, cv)``,
-    its columns run along the rotated u axis; ``texel_px_*`` is a texel's size in image
-    pixels; outside the texture the face shows. Each pixel gets ``face + sum over texels of
-    (texel - face) * (area of the texel inside the pixel)``, accumulated as weighted edges: a
-    grid line between two texels carries the difference of their weights, so equal
-    neighbours cost nothing. Returns the drawn box ``(y0, y1, x0, x1)``, clipped to ``out``.
+    Returns ``(ou, ov, au, av, bu, bv, umin, umax, vmin, vmax)``, the last four the extent of
+    the texture's outline.
     """
-    trows, tcols = texture.shape
-    height, width = out.shape
     hw = 0.5 * tcols
     hh = 0.5 * trows
     # texel grid point (a, b) -> image: p = centre + R(theta) ((a - hw) su, (b - hh) sv)
@@ -203,18 +205,13 @@ def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, fac
         umax = max(umax, u)
         vmin = min(vmin, v)
         vmax = max(vmax, v)
-    iu0 = int(math.floor(umin))
-    iu1 = int(math.ceil(umax))
-    iv0 = int(math.floor(vmin))
-    iv1 = int(math.ceil(vmax))
-    if iv1 <= 0 or iv0 >= height or iu1 < 0 or iu0 >= width:
-        return 0, 0, 0, 0
-    rv0 = max(iv0, 0)
-    rv1 = min(iv1, height)
-    acc = np.zeros((rv1 - rv0, iu1 - iu0 + 2))
-    # local coordinates of acc: subtract (iu0, rv0)
-    ou -= iu0
-    ov -= rv0
+    return ou, ov, au, av, bu, bv, umin, umax, vmin, vmax
+
+
+@njit(cache=True)
+def texture_accumulate(acc, texture, face, ou, ov, au, av, bu, bv):
+    """Add the texture's weighted grid-line edges into ``acc`` (``ou, ov`` local to ``acc``)."""
+    trows, tcols = texture.shape
     # a texel (c, r), traversed (c, r) (c+1, r) (c+1, r+1) (c, r+1), has coverage -1 in the
     # accumulation convention (rotation and scaling keep the orientation): weights carry -1
     for r in range(trows):
@@ -241,12 +238,47 @@ def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, fac
             if w != 0.0:
                 accumulate_edge(acc, ou + c * au + k * bu, ov + c * av + k * bv,
                                 ou + (c + 1) * au + k * bu, ov + (c + 1) * av + k * bv, -w)
+
+
+@njit(cache=True)
+def texture_range(texture, face):
+    """Darkest and lightest reflectance of texture and face (the clip of a blended pixel)."""
     lo = face
     hi = face
+    trows, tcols = texture.shape
     for r in range(trows):
         for c in range(tcols):
             lo = min(lo, texture[r, c])
             hi = max(hi, texture[r, c])
+    return lo, hi
+
+
+@njit(cache=True)
+def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, face):
+    """Exact area-weighted rendering of a rotated texture of square texels into ``out``.
+
+    ``texture`` (rows, cols) holds reflectances; its centre sits at image point ``(cu, cv)``,
+    its columns run along the rotated u axis; ``texel_px_*`` is a texel's size in image
+    pixels; outside the texture the face shows. Each pixel gets ``face + sum over texels of
+    (texel - face) * (area of the texel inside the pixel)``, accumulated as weighted edges: a
+    grid line between two texels carries the difference of their weights, so equal
+    neighbours cost nothing. Returns the drawn box ``(y0, y1, x0, x1)``, clipped to ``out``.
+    """
+    trows, tcols = texture.shape
+    height, width = out.shape
+    ou, ov, au, av, bu, bv, umin, umax, vmin, vmax = texture_frame(
+        tcols, trows, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v)
+    iu0 = int(math.floor(umin))
+    iu1 = int(math.ceil(umax))
+    iv0 = int(math.floor(vmin))
+    iv1 = int(math.ceil(vmax))
+    if iv1 <= 0 or iv0 >= height or iu1 < 0 or iu0 >= width:
+        return 0, 0, 0, 0
+    rv0 = max(iv0, 0)
+    rv1 = min(iv1, height)
+    acc = np.zeros((rv1 - rv0, iu1 - iu0 + 2))
+    texture_accumulate(acc, texture, face, ou - iu0, ov - rv0, au, av, bu, bv)
+    lo, hi = texture_range(texture, face)
     y0 = rv0
     y1 = rv1
     x0 = max(iu0, 0)
@@ -262,6 +294,273 @@ def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, fac
             s += acc[row, k]
             out[y, iu0 + k] = np.float32(min(max(face + s, lo), hi))
     return y0, y1, x0, x1
+
+
+# -- sparse redraw of a sub-pixel move -------------------------------------------------------
+# The image is the face plus regions of constant reflectance bounded by weighted edges (the
+# polygon's outline; a texture's grid lines between texels of different reflectance). After a
+# rigid move by less than half a pixel, a pixel whose value changed is touched by an edge of
+# the old or of the new image: if no edge touched it, its closed square would lie in one
+# region A before and in another region after, so every point of it would lie in A but not in
+# A moved - within the move's displacement (< 0.5 px) of A's moved boundary - while its
+# centre is 0.5 px or more from that boundary, which does not touch the square. So only the
+# pixels along the old and new edges (row intervals, below: those within SPARSE_MAX_PX of a new
+# edge, which holds the old one) are recomputed, with the running row sum over those
+# intervals alone - they hold every non-zero delta - which gives the same values, bit for bit,
+# as a full redraw.
+
+#: Row intervals kept per row before neighbours are merged (more: the nearest is widened).
+MAX_INTERVALS = 16
+#: Largest vertex displacement (px) redrawn sparsely: the argument needs every point near the
+#: outline to move less than 0.5 px; vertices bound the outline's points, and the margin
+#: covers a rotation's extra displacement of the pixels just outside it.
+SPARSE_MAX_PX = 0.4
+
+
+@njit(cache=True)
+def _add_interval(iv, niv, y, a, b):
+    n = niv[y]
+    if n < iv.shape[1]:
+        iv[y, n, 0] = a
+        iv[y, n, 1] = b
+        niv[y] = n + 1
+        return
+    best = 0  # full: widen the interval starting nearest (a superset stays correct)
+    for j in range(1, n):
+        if abs(iv[y, j, 0] - a) < abs(iv[y, best, 0] - a):
+            best = j
+    iv[y, best, 0] = min(iv[y, best, 0], a)
+    iv[y, best, 1] = max(iv[y, best, 1], b)
+
+
+@njit(cache=True)
+def _edge_intervals(iv, niv, y_lo, y_hi, ua, va, ub, vb, m):
+    """Add, per sensor row in ``[y_lo, y_hi)``, the columns whose closed pixel squares come
+    within ``m`` px of the edge (plus a column of margin each side; image coordinates): all
+    the pixels this edge touches, and those its position before a move of less than ``m``
+    touched."""
+    if va > vb:
+        ua, va, ub, vb = ub, vb, ua, va
+    flat = vb - va < 1e-12
+    dudv = 0.0 if flat else (ub - ua) / (vb - va)
+    r_first = max(int(math.floor(va - m)), y_lo)
+    r_last = min(int(math.floor(vb + m)), y_hi - 1)
+    for r in range(r_first, r_last + 1):
+        # the part of the edge within m of the row strip [r, r + 1]
+        top = min(max(r - m, va), vb)
+        bottom = max(min(r + 1 + m, vb), va)
+        if flat:
+            ut, ub_ = ua, ub
+        else:
+            ut = ua + (top - va) * dudv
+            ub_ = ua + (bottom - va) * dudv
+        _add_interval(iv, niv, r, int(math.floor(min(ut, ub_) - m)) - 1,
+                      int(math.floor(max(ut, ub_) + m)) + 2)
+
+
+@njit(cache=True)
+def _merge_intervals(iv, niv, y):
+    """Sort row ``y``'s intervals and merge those that overlap or are 2 px apart or less."""
+    n = niv[y]
+    for j in range(1, n):  # insertion sort by start (a handful per row)
+        a = iv[y, j, 0]
+        b = iv[y, j, 1]
+        m = j - 1
+        while m >= 0 and iv[y, m, 0] > a:
+            iv[y, m + 1, 0] = iv[y, m, 0]
+            iv[y, m + 1, 1] = iv[y, m, 1]
+            m -= 1
+        iv[y, m + 1, 0] = a
+        iv[y, m + 1, 1] = b
+    if n == 0:
+        return 0
+    w = 0
+    for j in range(1, n):
+        if iv[y, j, 0] <= iv[y, w, 1] + 2:
+            iv[y, w, 1] = max(iv[y, w, 1], iv[y, j, 1])
+        else:
+            w += 1
+            iv[y, w, 0] = iv[y, j, 0]
+            iv[y, w, 1] = iv[y, j, 1]
+    niv[y] = w + 1
+    return w + 1
+
+
+@njit(cache=True)
+def _sparse_walk(out, acc, u0, rv0, iv, niv, y_lo, y_hi, mode, face, p1, p2, row_ptr,
+                 run_x0, run_x1):
+    """Recompute the pixels of the merged row intervals from ``acc`` (origin ``(u0, rv0)``:
+    the new outline's own buffer, as a full redraw has it); record them as runs.
+
+    ``mode`` 0: polygon, ``face + p1 * min(|s|, 1)`` (``p1`` = marker - face); 1: texture,
+    ``clip(face + s, p1, p2)``. Pixels outside ``acc`` get the face. Returns the run count;
+    ``row_ptr`` (H + 1) indexes ``run_x0``, ``run_x1`` per sensor row.
+    """
+    height, width = out.shape
+    rows, cols = acc.shape
+    n_runs = 0
+    for y in range(y_lo):
+        row_ptr[y] = 0
+    for y in range(y_lo, y_hi):
+        row_ptr[y] = n_runs
+        n = _merge_intervals(iv, niv, y)
+        r = y - rv0
+        has_acc = r >= 0 and r < rows
+        s = 0.0
+        for j in range(n):
+            a = iv[y, j, 0]
+            b = iv[y, j, 1]
+            for x in range(a, b):
+                k = x - u0
+                if has_acc and k >= 0 and k < cols:
+                    s += acc[r, k]
+                    if mode == 0:
+                        val = face + p1 * min(abs(s), 1.0)
+                    else:
+                        val = min(max(face + s, p1), p2)
+                else:
+                    val = face
+                if x >= 0 and x < width:
+                    out[y, x] = np.float32(val)
+            a = max(a, 0)
+            b = min(b, width)
+            if b > a:
+                run_x0[n_runs] = a
+                run_x1[n_runs] = b
+                n_runs += 1
+        niv[y] = 0
+    for y in range(y_hi, height + 1):
+        row_ptr[y] = n_runs
+    return n_runs
+
+
+@njit(cache=True)
+def redraw_polygon(out, verts, old_pose, new_pose, cx, cy, inv_mm_per_px, face, marker, iv,
+                   niv, row_ptr, run_x0, run_x1):
+    """Redraw the polygon moved from ``old_pose`` to ``new_pose`` (``(x_mm, y_mm, cos, sin)``)
+    in ``out``, which holds its rendering at ``old_pose``, if it moved less than
+    ``SPARSE_MAX_PX``: only the pixels along the old and new edges are recomputed.
+
+    Returns ``(done, y0, y1, x0, x1, n_runs)``: ``done`` False (nothing touched) for a larger
+    move or an outline out of view; else the new drawn box (as :func:`draw_polygon`) and the
+    recomputed pixels as ``n_runs`` runs (``row_ptr``, ``run_x0``, ``run_x1``). ``iv``
+    (int64, (H, MAX_INTERVALS, 2)) and ``niv`` (int64, (H,), zeros) are scratch; ``niv`` is
+    left zero.
+    """
+    height, width = out.shape
+    ou_s, ov_s = polygon_image(verts, old_pose[0], old_pose[1], old_pose[2], old_pose[3], cx,
+                               cy, inv_mm_per_px)
+    us, vs = polygon_image(verts, new_pose[0], new_pose[1], new_pose[2], new_pose[3], cx, cy,
+                           inv_mm_per_px)
+    n = us.shape[0]
+    for k in range(n):
+        if math.hypot(us[k] - ou_s[k], vs[k] - ov_s[k]) >= SPARSE_MAX_PX:
+            return False, 0, 0, 0, 0, 0
+    umin = int(math.floor(us.min()))
+    umax = int(math.ceil(us.max()))
+    vmin = int(math.floor(vs.min()))
+    vmax = int(math.ceil(vs.max()))
+    if vmax <= 0 or vmin >= height or umax < 0 or umin >= width:
+        return False, 0, 0, 0, 0, 0
+    if (int(math.ceil(ov_s.max())) <= 0 or int(math.floor(ov_s.min())) >= height
+            or int(math.ceil(ou_s.max())) < 0 or int(math.floor(ou_s.min())) >= width):
+        return False, 0, 0, 0, 0, 0
+    rv0 = max(vmin, 0)
+    rv1 = min(vmax, height)
+    acc = np.zeros((rv1 - rv0, umax - umin + 2))
+    accumulate_polygon(acc, us, vs, umin, rv0)
+    y_lo = max(min(vmin, int(math.floor(ov_s.min()))) - 1, 0)
+    y_hi = min(max(vmax, int(math.ceil(ov_s.max()))) + 1, height)
+    # the old edges lie within SPARSE_MAX_PX of the new ones (their points moved less)
+    for k in range(n):
+        k1 = (k + 1) % n
+        _edge_intervals(iv, niv, y_lo, y_hi, us[k], vs[k], us[k1], vs[k1], SPARSE_MAX_PX)
+    n_runs = _sparse_walk(out, acc, umin, rv0, iv, niv, y_lo, y_hi, 0, face, marker - face,
+                          0.0, row_ptr, run_x0, run_x1)
+    return True, rv0, rv1, max(umin, 0), min(umin + acc.shape[1], width), n_runs
+
+
+@njit(cache=True)
+def _texture_edge_intervals(iv, niv, y_lo, y_hi, texture, face, ou, ov, au, av, bu, bv):
+    trows, tcols = texture.shape
+    for r in range(trows):
+        for k in range(tcols + 1):
+            w = 0.0
+            if k > 0:
+                w += texture[r, k - 1] - face
+            if k < tcols:
+                w -= texture[r, k] - face
+            if w != 0.0:
+                _edge_intervals(iv, niv, y_lo, y_hi, ou + k * au + r * bu,
+                                ov + k * av + r * bv, ou + k * au + (r + 1) * bu,
+                                ov + k * av + (r + 1) * bv, SPARSE_MAX_PX)
+    for k in range(trows + 1):
+        for c in range(tcols):
+            w = 0.0
+            if k < trows:
+                w += texture[k, c] - face
+            if k > 0:
+                w -= texture[k - 1, c] - face
+            if w != 0.0:
+                _edge_intervals(iv, niv, y_lo, y_hi, ou + c * au + k * bu,
+                                ov + c * av + k * bv, ou + (c + 1) * au + k * bu,
+                                ov + (c + 1) * av + k * bv, SPARSE_MAX_PX)
+
+
+@njit(cache=True)
+def redraw_texture(out, texture, old_frame, new_frame, texel_px_u, texel_px_v, face, iv, niv,
+                   row_ptr, run_x0, run_x1):
+    """:func:`redraw_polygon` for a texture; ``*_frame`` = ``(cu, cv, cos, sin)``."""
+    trows, tcols = texture.shape
+    height, width = out.shape
+    o_ou, o_ov, o_au, o_av, o_bu, o_bv, o_umin, o_umax, o_vmin, o_vmax = texture_frame(
+        tcols, trows, old_frame[0], old_frame[1], old_frame[2], old_frame[3], texel_px_u,
+        texel_px_v)
+    ou, ov, au, av, bu, bv, umin_f, umax_f, vmin_f, vmax_f = texture_frame(
+        tcols, trows, new_frame[0], new_frame[1], new_frame[2], new_frame[3], texel_px_u,
+        texel_px_v)
+    for corner in range(4):
+        a = float(tcols) if corner == 1 or corner == 2 else 0.0
+        b = float(trows) if corner >= 2 else 0.0
+        du = (ou + a * au + b * bu) - (o_ou + a * o_au + b * o_bu)
+        dv = (ov + a * av + b * bv) - (o_ov + a * o_av + b * o_bv)
+        if math.hypot(du, dv) >= SPARSE_MAX_PX:
+            return False, 0, 0, 0, 0, 0
+    iu0 = int(math.floor(umin_f))
+    iu1 = int(math.ceil(umax_f))
+    iv0 = int(math.floor(vmin_f))
+    iv1 = int(math.ceil(vmax_f))
+    if iv1 <= 0 or iv0 >= height or iu1 < 0 or iu0 >= width:
+        return False, 0, 0, 0, 0, 0
+    if (int(math.ceil(o_vmax)) <= 0 or int(math.floor(o_vmin)) >= height
+            or int(math.ceil(o_umax)) < 0 or int(math.floor(o_umin)) >= width):
+        return False, 0, 0, 0, 0, 0
+    rv0 = max(iv0, 0)
+    rv1 = min(iv1, height)
+    acc = np.zeros((rv1 - rv0, iu1 - iu0 + 2))
+    texture_accumulate(acc, texture, face, ou - iu0, ov - rv0, au, av, bu, bv)
+    lo, hi = texture_range(texture, face)
+    y_lo = max(min(iv0, int(math.floor(o_vmin))) - 1, 0)
+    y_hi = min(max(iv1, int(math.ceil(o_vmax))) + 1, height)
+    # the old grid lines lie within SPARSE_MAX_PX of the new ones (their points moved less)
+    _texture_edge_intervals(iv, niv, y_lo, y_hi, texture, face, ou, ov, au, av, bu, bv)
+    n_runs = _sparse_walk(out, acc, iu0, rv0, iv, niv, y_lo, y_hi, 1, face, lo, hi, row_ptr,
+                          run_x0, run_x1)
+    return True, rv0, rv1, max(iu0, 0), min(iu0 + acc.shape[1], width), n_runs
+
+
+@njit(cache=True)
+def relight_runs(lum, refl, light, field, row_ptr, run_x0, run_x1):
+    """``lum = refl * light`` on the runs (``field``: ``light`` is an (H, W) irradiance;
+    else its ``[0, 0]`` is the uniform value)."""
+    height = lum.shape[0]
+    e = light[0, 0]
+    for y in range(height):
+        for j in range(row_ptr[y], row_ptr[y + 1]):
+            for x in range(run_x0[j], run_x1[j]):
+                if field:
+                    e = light[y, x]
+                lum[y, x] = refl[y, x] * e
 
 
 @njit(cache=True, fastmath=True)

@@ -312,6 +312,8 @@ class DvsPixelModel:
         self._rng = seeds
         self._row_wake = np.full(self.geometry.height, -np.inf)
         self._todo = np.empty(n, dtype=np.int64)
+        self._no_runs = (np.zeros(self.geometry.height + 1, dtype=np.int64),
+                         np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self._t_prev: int | None = None
         cap = 1 << 14
         self._buf = (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int8),
@@ -343,7 +345,7 @@ class DvsPixelModel:
     # -- processing -----------------------------------------------------------------------
     def process(self, luminance: np.ndarray, t_us: int, *,
                 dirty: tuple[int, int, int, int] | None = None,
-                read_due: bool = False) -> np.ndarray:
+                read_due: bool = False, dirty_runs=None) -> np.ndarray:
         """Feed the frame seen at ``t_us``; return the events reported in ``(t_prev, t_us]``.
 
         Parameters
@@ -362,6 +364,12 @@ class DvsPixelModel:
             keeping their previous input; the others are read at a later frame and their
             input is integrated as one ramp. For a frame that is valid everywhere but
             changed only smoothly outside the box (a moving light between full frames).
+        dirty_runs:
+            ``(row_ptr, x0, x1)`` (int64 arrays), instead of a box: only these runs may
+            differ from the previous frame - row ``y`` holds ``[x0[j], x1[j])`` for ``j`` in
+            ``row_ptr[y]:row_ptr[y + 1]``, sorted and disjoint (e.g.
+            :attr:`evslip.sim.marker.MarkerRenderer.dirty_runs`, the pixels along a marker's
+            edges after a sub-pixel move). ``read_due`` applies to the pixels outside them.
 
         Returns
         -------
@@ -389,8 +397,13 @@ class DvsPixelModel:
         lum = np.ascontiguousarray(luminance, dtype=np.float32)
         if y1 <= y0 or x1 <= x0:
             y0 = y1 = x0 = x1 = 0
+        if dirty_runs is None:
+            row_ptr, run_x0, run_x1 = self._no_runs
+        else:
+            row_ptr, run_x0, run_x1 = self._check_runs(dirty_runs)
         if self._t_prev is None:
-            if dirty is not None and (y0, y1, x0, x1) != (0, shape[0], 0, shape[1]):
+            if (dirty is not None and (y0, y1, x0, x1) != (0, shape[0], 0, shape[1])
+                    or dirty_runs is not None):
                 raise SimulationError("the first frame must be complete (dirty=None)")
             if not (lum.min() >= 0 and np.isfinite(lum.max())):
                 raise SimulationError("luminance must be finite and >= 0 (lux)")
@@ -400,7 +413,7 @@ class DvsPixelModel:
             return np.empty(0, dtype=EVENT_DTYPE)
         out_t, out_i, out_p, out_s, n = k.step_frame(
             lum, float(self._t_prev), float(t_us), y0, y1, x0, x1, bool(read_due),
-            self._st_f.T, self._scan,
+            dirty_runs is not None, row_ptr, run_x0, run_x1, self._st_f.T, self._scan,
             self._st_i, self._rng, self._par, self._row_wake, self._todo, *self._buf)
         self._buf = (out_t, out_i, out_p, out_s)
         if n < 0:
@@ -418,6 +431,22 @@ class DvsPixelModel:
         events = self._readout(out_t[:n].copy(), out_i[:n].copy(), out_p[:n].copy(), t_us)
         self._t_prev = t_us
         return events
+
+    def _check_runs(self, runs):
+        try:
+            row_ptr, x0, x1 = runs
+        except (TypeError, ValueError):
+            raise SimulationError("dirty_runs must be (row_ptr, x0, x1)") from None
+        h, w = self.geometry.shape
+        ok = all(isinstance(a, np.ndarray) and a.dtype == np.int64 and a.ndim == 1
+                 for a in (row_ptr, x0, x1))
+        if not ok or row_ptr.shape[0] != h + 1 or x0.shape != x1.shape:
+            raise SimulationError("dirty_runs must be int64 arrays: row_ptr (H + 1,), x0 and "
+                                  "x1 of equal length")
+        if not k.runs_valid(row_ptr, x0, x1, w):
+            raise SimulationError("dirty_runs: row_ptr must rise from 0 to at most len(x0); "
+                                  f"the runs of a row must be sorted, disjoint, in [0, {w}]")
+        return row_ptr, x0, x1
 
     def _readout(self, new_t, new_i, new_p, t_us: int) -> np.ndarray:
         """Jitter hold, bandwidth-limited readout and integer timestamps."""

@@ -144,6 +144,17 @@ class MarkerRenderer:
         #: ``(y0, y1, x0, x1)`` half-open box of pixels the last ``render`` may have changed
         #: in ``out`` (``None``: nothing changed; the whole frame after a fresh fill).
         self.dirty_bbox: tuple[int, int, int, int] | None = None
+        #: After a sub-pixel move (redrawn sparsely): ``(row_ptr, x0, x1)``, the pixels the
+        #: last ``render`` recomputed (all that may have changed) as runs: row ``y`` holds
+        #: ``[x0[j], x1[j])`` for ``j`` in ``row_ptr[y]:row_ptr[y + 1]``. Views, valid until
+        #: the next ``render``. ``None`` otherwise (see ``dirty_bbox``).
+        self.dirty_runs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        height = self.camera.geometry.height
+        self._iv = np.empty((height, rk.MAX_INTERVALS, 2), dtype=np.int64)
+        self._niv = np.zeros(height, dtype=np.int64)
+        self._row_ptr = np.zeros(height + 1, dtype=np.int64)
+        self._run_x0 = np.empty(height * rk.MAX_INTERVALS, dtype=np.int64)
+        self._run_x1 = np.empty(height * rk.MAX_INTERVALS, dtype=np.int64)
 
     # -- geometry -------------------------------------------------------------------------
     def outline_px(self, x_mm: float, y_mm: float, theta_rad: float) -> np.ndarray:
@@ -181,11 +192,12 @@ class MarkerRenderer:
             Array to draw into. If it is the array this renderer filled last time, only the
             old and new bounding boxes are redrawn; any other array is filled completely.
         """
-        for name, value in (("x_mm", x_mm), ("y_mm", y_mm), ("theta_rad", theta_rad)):
-            if not np.isfinite(value):
-                raise ConfigError(f"marker pose {name} must be finite, got {value!r}")
-        shape = self.camera.geometry.shape
         pose = (float(x_mm), float(y_mm), float(theta_rad))
+        if not (math.isfinite(pose[0]) and math.isfinite(pose[1]) and math.isfinite(pose[2])):
+            for name, value in zip(("x_mm", "y_mm", "theta_rad"), pose, strict=True):
+                if not math.isfinite(value):
+                    raise ConfigError(f"marker pose {name} must be finite, got {value!r}")
+        shape = self.camera.geometry.shape
         if out is None:
             out = np.empty(shape, dtype=np.float32)
             incremental = False
@@ -193,25 +205,53 @@ class MarkerRenderer:
             if out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
                 raise ConfigError(f"out must be a C-contiguous float32 array of shape {shape}")
             incremental = (id(out) == self._last_out_id and self._last_bbox is not None)
+        self.dirty_runs = None
         if incremental and pose == self._last_pose:
             self.dirty_bbox = None
             return out
         height, width = shape
         if incremental:
-            y0, y1, x0, x1 = self._last_bbox
-            out[y0:y1, x0:x1] = self.face_reflectance
+            old = self._last_bbox
+            bbox = self._redraw_sparse(out, self._last_pose, pose)
+            if bbox is None:
+                # the drawing rewrites its whole box; the face comes back where the old box
+                # lay outside it
+                bbox = self._draw(out, *pose)
+                _fill_outside(out, old, bbox, self.face_reflectance)
+            self.dirty_bbox = _union(old, bbox) if old[1] > old[0] and old[3] > old[2] else bbox
         else:
             out.fill(self.face_reflectance)
-        bbox = self._draw(out, *pose)
-        if incremental:
-            py0, py1, px0, px1 = self._last_bbox
-            self.dirty_bbox = _union(self._last_bbox, bbox) if py1 > py0 and px1 > px0 else bbox
-        else:
+            bbox = self._draw(out, *pose)
             self.dirty_bbox = (0, height, 0, width)
         self._last_out_id = id(out)
         self._last_bbox = bbox
         self._last_pose = pose
         return out
+
+    def _redraw_sparse(self, out: np.ndarray, old, new):
+        """Recompute only the pixels along the old and new edges (a move of less than
+        ``_render_kernels.SPARSE_MAX_PX``); the new box, or ``None`` if not done."""
+        c0, s0 = math.cos(old[2]), math.sin(old[2])
+        c1, s1 = math.cos(new[2]), math.sin(new[2])
+        if self._vertices is not None:
+            res = rk.redraw_polygon(out, self._vertices, (old[0], old[1], c0, s0),
+                                    (new[0], new[1], c1, s1), self._cx, self._cy,
+                                    self._inv_mmpp, self.face_reflectance,
+                                    self.marker_reflectance, self._iv, self._niv,
+                                    self._row_ptr, self._run_x0, self._run_x1)
+        else:
+            u0, v0 = self.camera.project(old[0], old[1])
+            u1, v1 = self.camera.project(new[0], new[1])
+            texel = self.size_mm / self.texture.shape[1] / self.camera.mm_per_pixel
+            res = rk.redraw_texture(out, self.texture, (float(u0), float(v0), c0, s0),
+                                    (float(u1), float(v1), c1, s1), texel, texel,
+                                    self.face_reflectance, self._iv, self._niv,
+                                    self._row_ptr, self._run_x0, self._run_x1)
+        done, y0, y1, x0, x1, n = res
+        if not done:
+            return None
+        self.dirty_runs = (self._row_ptr, self._run_x0[:n], self._run_x1[:n])
+        return (int(y0), int(y1), int(x0), int(x1))
 
     def _draw(self, out: np.ndarray, x_mm: float, y_mm: float, theta: float):
         if self._vertices is not None:
@@ -223,6 +263,26 @@ class MarkerRenderer:
         return tuple(int(b) for b in rk.draw_texture(
             out, self.texture, cu, cv, math.cos(theta), math.sin(theta), texel, texel,
             self.face_reflectance))
+
+
+def _fill_outside(out, old, new, value) -> None:
+    """Set the pixels of box ``old`` that lie outside box ``new`` to ``value``."""
+    oy0, oy1, ox0, ox1 = old
+    if oy1 <= oy0 or ox1 <= ox0:
+        return
+    ny0, ny1, nx0, nx1 = new
+    if ny1 <= ny0 or nx1 <= nx0 or ny0 >= oy1 or ny1 <= oy0 or nx0 >= ox1 or nx1 <= ox0:
+        out[oy0:oy1, ox0:ox1] = value
+        return
+    if ny0 > oy0:
+        out[oy0:ny0, ox0:ox1] = value
+    if ny1 < oy1:
+        out[ny1:oy1, ox0:ox1] = value
+    my0, my1 = max(oy0, ny0), min(oy1, ny1)
+    if nx0 > ox0:
+        out[my0:my1, ox0:nx0] = value
+    if nx1 < ox1:
+        out[my0:my1, nx1:ox1] = value
 
 
 def _union(a, b):

@@ -79,6 +79,7 @@ class VisionPipeline:
         self._refl = np.empty(shape, dtype=np.float32)
         self._lum = np.empty(shape, dtype=np.float32)
         self._light = None
+        self._light11 = np.zeros((1, 1), dtype=np.float32)
         self._rendered_pose: tuple[float, float, float] | None = None
         self.frames_rendered = 0
         self.frames_processed = 0
@@ -88,12 +89,23 @@ class VisionPipeline:
         return ((abs(a[0] - b[0]) + abs(a[1] - b[1])) * self._px_per_mm
                 + abs(a[2] - b[2]) * self._radius_px)
 
-    def _lit(self, t_us: int, bbox) -> tuple[np.ndarray, tuple | None]:
-        """Luminance for the current reflectance at ``t_us``; returns it and the dirty box."""
+    def _lit(self, t_us: int, bbox, runs=None) -> tuple[np.ndarray, tuple | None]:
+        """Luminance for the current reflectance at ``t_us``; returns it and the dirty box
+        (``None``: the whole frame). Under steady light only the box is relit - only the
+        renderer's ``runs`` if given (the pixel model then reads only those)."""
         t_s = t_us * 1e-6
         if t_s <= self._light_static_until_s and self._light is not None:
             if bbox is None:
                 return self._lum, (0, 0, 0, 0)
+            if runs is not None:
+                from evslip.sim import _render_kernels as rk
+
+                if np.isscalar(self._light):
+                    self._light11[0, 0] = self._light
+                    rk.relight_runs(self._lum, self._refl, self._light11, False, *runs)
+                else:
+                    rk.relight_runs(self._lum, self._refl, self._light, True, *runs)
+                return self._lum, bbox
             y0, y1, x0, x1 = bbox
             np.multiply(self._refl[y0:y1, x0:x1], self._light if np.isscalar(self._light)
                         else self._light[y0:y1, x0:x1], out=self._lum[y0:y1, x0:x1])
@@ -111,7 +123,8 @@ class VisionPipeline:
             self._light = led_b  # marks the light as set (only read before the LED starts)
             return self._lum, None
         light = self.illumination.at(t_s)
-        self._light = float(light) if np.isscalar(light) else np.array(light, copy=True)
+        self._light = (float(light) if np.isscalar(light)
+                       else np.array(light, dtype=np.float32, copy=True))
         np.multiply(self._refl, self._light, out=self._lum)
         return self._lum, None
 
@@ -145,7 +158,8 @@ class VisionPipeline:
         self.frames_rendered += 1
         self._light = None
         light = self.illumination.at(t_us * 1e-6)
-        self._light = float(light) if np.isscalar(light) else np.array(light, copy=True)
+        self._light = (float(light) if np.isscalar(light)
+                       else np.array(light, dtype=np.float32, copy=True))
         np.multiply(self._refl, self._light, out=self._lum)
         self.dvs.process(self._lum, t_us)
         self.frames_processed += 1
@@ -181,16 +195,21 @@ class VisionPipeline:
                 pose = (pose0[0] + f * (pose1[0] - pose0[0]),
                         pose0[1] + f * (pose1[1] - pose0[1]),
                         pose0[2] + f * (pose1[2] - pose0[2]))
-            self.renderer.render(*pose, out=self._refl)
-            if self.renderer.dirty_bbox is not None:
+            renderer = self.renderer
+            renderer.render(*pose, out=self._refl)
+            if renderer.dirty_bbox is not None:
                 self.frames_rendered += 1
-            lum, dirty = self._lit(t, self.renderer.dirty_bbox)
+            # after a sub-pixel move only the pixels along the marker's edges were redrawn
+            runs = renderer.dirty_runs
+            lum, dirty = self._lit(t, renderer.dirty_bbox, runs)
             read_due = False
             if dirty is None and j < n and self._led_keys is not None:
                 # sub-frame under the keyed LED: outside the marker's box the light only
                 # drifts, so read the box and the pixels due; the step's last frame reads all
-                dirty, read_due = self.renderer.dirty_bbox or (0, 0, 0, 0), True
-            ev = self.dvs.process(lum, t, dirty=dirty, read_due=read_due)
+                dirty, read_due = renderer.dirty_bbox or (0, 0, 0, 0), True
+            if dirty is None:
+                runs = None
+            ev = self.dvs.process(lum, t, dirty=dirty, read_due=read_due, dirty_runs=runs)
             self.frames_processed += 1
             if ev.size:
                 out.append(ev)
