@@ -5,11 +5,22 @@ from __future__ import annotations
 INF = 2**63 - 1
 
 
+class Refused(ValueError):
+    """A push the kernel refuses: ``kind`` is ``"gap"`` or ``"range"``, ``index`` the event
+    (-1: the horizon)."""
+
+    def __init__(self, kind, index):
+        super().__init__(f"{kind} at {index}")
+        self.kind, self.index = kind, index
+
+
 class NaiveFused:
     """Same contract as :class:`evslip.detection.fused.FusedWindowDetector` (tiling windows)."""
 
-    def __init__(self, approach, window_us, origin_us=None, on=(0, 0, 0), off=(0, 0, 0)):
+    def __init__(self, approach, window_us, origin_us=None, on=(0, 0, 0), off=(0, 0, 0),
+                 max_gap_windows=2**21):
         self.approach, self.w, self.origin = approach, window_us, origin_us
+        self.max_gap = max_gap_windows * window_us
         self.on, self.off = on, off
         self.events = []           # every event pushed: (t, label, p)
         self.next = 0              # index of the next window to close
@@ -19,7 +30,28 @@ class NaiveFused:
         self.episode = None        # the running one, as a dict
         self.ended = []
 
+    def check(self, t, horizon=None):
+        """Raise :class:`Refused` for a silence longer than the limit (from the newest time
+        known: the first open window, the newest event or horizon) or a window past int64."""
+        origin = self.origin
+        if origin is None:
+            origin = int(t[0]) if len(t) else horizon
+        if origin is None:
+            return
+        front = origin + self.next * self.w
+        if self.horizon is not None:
+            front = max(front, self.horizon)
+        for i, ti in enumerate(int(v) for v in t):
+            if ti - front > self.max_gap:
+                raise Refused("gap", i)
+            if ti - origin > INF or (ti - origin) // self.w * self.w + origin + self.w > INF:
+                raise Refused("range", i)
+            front = max(front, ti)
+        if horizon is not None and horizon - front > self.max_gap:
+            raise Refused("gap", -1)
+
     def push(self, t, labels, p, horizon=None, bound=INF, action="count"):
+        self.check(t, horizon)
         for i in range(len(t)):
             self.events.append((int(t[i]), 0 if labels is None else int(labels[i]), int(p[i])))
         if len(t):

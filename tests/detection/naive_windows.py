@@ -34,3 +34,18 @@ def naive_windows(t, labels, p, *, window_us, step_us, origin_us, horizon_us, fl
         rows.append((start, raw, edge, corner, on, off))
         k += 1
     return rows
+
+
+def naive_listed(rows, keep_run, run0=0):
+    """The rows a compact listing keeps: every non-empty window and the first ``keep_run``
+    windows of each run of empty ones (``run0`` empty windows came just before)."""
+    out, run = [], run0
+    for row in rows:
+        if row[1]:
+            out.append(row)
+            run = 0
+        else:
+            if run < keep_run:
+                out.append(row)
+            run += 1
+    return out

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from detection.naive_fused import NaiveFused
+from detection.naive_fused import NaiveFused, Refused
 from evslip.detection import _kernels as K
 from evslip.detection.calibration import Thresholds
 from evslip.detection.detectors import SlipDetector
@@ -176,3 +176,70 @@ def test_a_quiet_stretch_longer_than_the_bins_closes_empty_windows(approach, jum
         assert _episodes(fd.ended()) == naive.ended
     quiet = fd.out[:, fd.col - jump_windows:fd.col]
     assert quiet[K.O_RAW].max() == 0 and not quiet[K.O_SLIP][5:].any()
+
+
+# -- issue 15 item 8: a silence is closed window by window, so its length is bounded ----------
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 50), approach=st.sampled_from(["baseline", "feature"]),
+       cuts=st.lists(st.integers(1, 299), max_size=10, unique=True),
+       max_gap=st.sampled_from([1, 3, 8, 40]),
+       horizons=st.lists(st.integers(-200, 6_000), min_size=1, max_size=8))
+def test_gap_refusals_match_the_plain_twin(seed, approach, cuts, max_gap, horizons):
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.choice([0, 3, 40, 400, 1_500, 4_000], 300)).astype(np.int64) + 700
+    labels = rng.integers(0, 3, t.size).astype(np.int8)
+    p = rng.integers(0, 2, t.size).astype(np.int8)
+    th = Thresholds(2, 1, 0, sbias=0.1)
+    fd = FusedWindowDetector(approach, window_us=100, max_gap_windows=max_gap)
+    fd.set_thresholds(th)
+    naive = NaiveFused(approach, 100, on=tuple(th.on_array()), off=tuple(th.off_array()),
+                       max_gap_windows=max_gap)
+    bounds = [0, *sorted(cuts), t.size]
+    n_refused = 0
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        horizon = int(t[b - 1]) + horizons[k % len(horizons)]
+        if b < t.size:  # a quiet sensor: up to the next event at most
+            horizon = min(horizon, int(t[b]))
+        try:
+            naive.check(t[a:b], horizon)
+        except Refused as exc:
+            before = fd.state.copy()
+            with pytest.raises(DetectionError, match="max_gap_windows" if exc.kind == "gap"
+                               else "int64"):
+                fd.push(t[a:b], labels[a:b], p[a:b], horizon_us=horizon, action=JUDGE)
+            assert (fd.state == before).all()  # refused: nothing changed
+            n_refused += 1
+            horizon = None
+            try:  # the same events without the horizon may be fine
+                naive.check(t[a:b], None)
+            except Refused:
+                continue
+        c0, c1, _ = fd.push(t[a:b], labels[a:b], p[a:b], horizon_us=horizon, action=JUDGE)
+        expect, _ = naive.push(t[a:b], labels[a:b], p[a:b], horizon, 2**62, "judge")
+        assert _rows(fd, c0, c1) == expect
+        assert _episodes(fd.ended()) == naive.ended
+
+
+def test_a_clock_jump_is_refused_naming_the_limit():
+    fd = FusedWindowDetector("baseline", window_us=500)
+    fd.push(np.array([0, 100, 700]), None, np.ones(3, dtype=np.int8))
+    state = fd.state.copy()
+    # 10**6 s later: 2e9 windows to close at once (192 GB of output); refused, nothing made
+    with pytest.raises(DetectionError, match=r"1e\+06 s\).*max_gap_windows=2097152 windows of "
+                                             r"500 us \(1048.58 s\)"):
+        fd.push(np.array([10**12]), None, np.ones(1, dtype=np.int8))
+    with pytest.raises(DetectionError, match="the horizon at t=1000000000000"):
+        fd.close(horizon_us=10**12)
+    assert (fd.state == state).all() and fd.out.shape[1] == 4096
+    # at the limit it is fine
+    a, b, _ = fd.push(np.array([700 + 2**21 * 500]), None, np.ones(1, dtype=np.int8))
+    assert b - a == 2**21
+    with pytest.raises(DetectionError, match="too late"):
+        FusedWindowDetector("baseline", window_us=500).push(np.array([2**63 - 10]), None,
+                                                            np.ones(1, np.int8))
+    with pytest.raises(DetectionError, match="outside int64"):
+        fd.close(horizon_us=2**63)
+    with pytest.raises(DetectionError, match="too late"):
+        FusedWindowDetector("baseline", window_us=500, origin_us=2**63 - 100)
+    assert fd.close(bound_us=2**64)[2] is False  # a bound past int64 time is never reached

@@ -128,9 +128,13 @@ def test_recalibration_online_raises_the_thresholds(recording):
     online.push(ev["t"][:i_onset], None, ev["p"][:i_onset])
     th_quiet, _ = online.end_sampling(t0 + cfg.onset_us - cfg.onset_us % WINDOW_US)
     # Recalibrating while the marker moves makes its motion the "noise": no more slip after.
+    # (The events before the new sampling start come first: begin_sampling(t) closes the
+    # windows up to t, and an event in a closed window is refused.)
+    i_resample = int(np.searchsorted(ev["t"], t0 + cfg.onset_us + 2_000))
+    online.push(ev["t"][i_onset:i_resample], None, ev["p"][i_onset:i_resample])
     online.begin_sampling(t0 + cfg.onset_us + 2_000)
     i_mid = int(np.searchsorted(ev["t"], t0 + cfg.onset_us + 12_000))
-    online.push(ev["t"][i_onset:i_mid], None, ev["p"][i_onset:i_mid])
+    online.push(ev["t"][i_resample:i_mid], None, ev["p"][i_resample:i_mid])
     th_moving, _ = online.end_sampling(t0 + cfg.onset_us + 12_000)
     assert th_moving.raw > 10 * th_quiet.raw
     step = online.push(ev["t"][i_mid:], None, ev["p"][i_mid:])

@@ -7,8 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from detection.naive_windows import naive_windows
-from evslip.detection.windows import WindowCounter, WindowCounts, check_window, count_windows
+from detection.naive_windows import naive_listed, naive_windows
+from evslip.detection.windows import (
+    EMPTY_RUN_LISTED,
+    WindowCounter,
+    WindowCounts,
+    check_window,
+    count_windows,
+)
 from evslip.errors import ConfigError, DetectionError
 
 
@@ -162,10 +168,15 @@ def test_window_must_divide_sensibly(window, step):
         check_window(window, step)
 
 
-def test_large_gap_inside_one_chunk_grows_the_buffer():
-    t = np.array([0, 10_000_000], dtype=np.int64)  # 20 000 empty windows between
+def test_large_gap_inside_one_chunk_is_listed_compactly():
+    t = np.array([0, 10_000_000], dtype=np.int64)  # 19 999 empty windows between
     w = count_windows(t, None, np.ones(2, dtype=np.int8), window_us=500, origin_us=0)
-    assert len(w) == 20_001 and w.raw.sum() == 2 and w.raw[0] == 1 and w.raw[-1] == 1
+    assert w.n_windows == 20_001 and w.raw.sum() == 2 and w.raw[0] == 1 and w.raw[-1] == 1
+    # the window of each event and the first 64 empty windows of the silence
+    assert len(w) == 2 + EMPTY_RUN_LISTED and not w.is_dense
+    assert w.start_us[:66].tolist() == [500 * k for k in range(65)] + [10_000_000]
+    d = w.dense()
+    assert d.is_dense and len(d) == 20_001 and d.raw.tolist() == [1] + [0] * 19_999 + [1]
 
 
 def test_write_csv(tmp_path):
@@ -189,3 +200,141 @@ def test_a_rejected_chunk_leaves_the_counter_unchanged():
     ref = count_windows(np.array([10, 20, 30, 40, 1200, 1300]), None, np.ones(6, dtype=np.int8),
                         window_us=500, origin_us=0)
     assert ref.raw.tolist() == [4, 0, 2]
+
+
+# -- issue 15 item 8: memory and time follow the events, never the time they span -----------
+
+def _gappy_stream(seed: int, n: int = 300):
+    """Bursts separated by silences of 0 to 40 windows of 100 us (and one of 100 000)."""
+    rng = np.random.default_rng(seed)
+    gaps = rng.choice([0, 0, 0, 50, 300, 1_000, 4_000], n)
+    gaps[n // 2] = 10_000_000
+    t = np.cumsum(rng.integers(0, 40, n) + gaps).astype(np.int64) + 1_000
+    return t, rng.integers(0, 3, n).astype(np.int8), rng.integers(0, 2, n).astype(np.int8)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), cuts=st.lists(st.integers(0, 300), max_size=8),
+       step_div=st.sampled_from([1, 2, 5]), keep=st.sampled_from([1, 2, 3, 7]),
+       advance=st.booleans())
+def test_compact_listing_matches_the_plain_twin_for_any_chunking(seed, cuts, step_div, keep,
+                                                                  advance):
+    t, labels, p = _gappy_stream(seed)
+    window, step = 100, 100 // step_div
+    wc = WindowCounter(window, 1_000, step, empty_run_listed=keep)
+    bounds = [0, *sorted(cuts), t.size]
+    parts = [wc.push(t[a:b], labels[a:b], p[a:b])
+             for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    end = int(t[-1]) + 2_345
+    if advance:
+        parts.append(wc.advance_to(end))
+    parts.append(wc.flush())
+    got = WindowCounts.concatenate(parts)
+    # the twin only on the windows around events (the 10 s silence has 100 000 windows)
+    dense = naive_windows_sparse(t, labels, p, window, step, 1_000,
+                                 end if advance else int(t[-1]) + 1)
+    assert _rows(got) == naive_listed(dense, keep)
+    assert got.first_start_us == 1_000 and got.n_windows == len(dense)
+    assert sum(part.n_windows for part in parts) == len(dense)
+
+
+def naive_windows_sparse(t, labels, p, window, step, origin, flush_until):
+    """naive_windows' rows of every window starting before ``flush_until``, brute force over
+    the few events each window can hold (a window is empty unless an event lies in it)."""
+    rows = []
+    k = 0
+    ts = t.tolist()
+    i0 = 0
+    while origin + k * step < flush_until:
+        start = origin + k * step
+        while i0 < len(ts) and ts[i0] < start:
+            i0 += 1
+        i1 = i0
+        raw = edge = corner = on = 0
+        while i1 < len(ts) and ts[i1] < start + window:
+            raw += 1
+            edge += labels[i1] == 1
+            corner += labels[i1] == 2
+            on += p[i1] == 1
+            i1 += 1
+        rows.append((start, raw, int(edge), int(corner), int(on), raw - int(on)))
+        k += 1
+    return rows
+
+
+def test_a_clock_jump_costs_no_memory():
+    # 10**6 s and 10**12 s between two events: 2e9 and 2e15 windows of 500 us (the dense
+    # buffers asked for 74.5 GiB and 71 PiB); listed: the events' windows and 64 empty ones
+    for jump_s in (10**6, 10**12):
+        t = np.array([0, 100, 600, jump_s * 10**6, jump_s * 10**6 + 1], dtype=np.int64)
+        w = count_windows(t, None, np.ones(5, dtype=np.int8), window_us=500, origin_us=0)
+        assert w.n_windows == jump_s * 2_000 + 1 and len(w) == 2 + EMPTY_RUN_LISTED + 1
+        assert w.raw.tolist()[:2] == [2, 1] and w.raw[-1] == 2 and w.raw.sum() == 5
+        assert w.within(0, 10**15).n_windows == min(w.n_windows, 2 * 10**12)
+        assert w.count_starts(500) == w.n_windows - 1
+
+
+def test_views_of_a_compact_listing_stand_for_their_windows():
+    t = np.array([0, 10, 5_000, 5_001, 9_990], dtype=np.int64)
+    w = count_windows(t, None, np.array([1, 1, 0, 1, 1], np.int8), window_us=10, origin_us=0,
+                      empty_run_listed=3)
+    assert w.n_windows == 1000 and len(w) == 2 + 3 + 1 + 3 + 1
+    d = w.dense()
+    for lo, hi in [(0, 10_000), (25, 7_000), (40, 90), (5_000, 5_010), (6_000, 6_005),
+                   (-50, 20), (9_995, 20_000)]:
+        sub, ref = w.within(lo, hi), d.within(lo, hi)
+        assert sub.n_windows == ref.n_windows == len(ref)
+        assert _rows(sub.dense()) == _rows(ref)
+        assert w.count_starts(lo, hi) == d.count_starts(lo, hi) == int(
+            np.count_nonzero((d.start_us >= lo) & (d.start_us < hi)))
+    for k in range(len(w) + 1):  # slices split the span exactly
+        a, b = w.select(slice(0, k)), w.select(slice(k, None))
+        assert a.n_windows + b.n_windows == 1000
+        assert _rows(WindowCounts.concatenate([a, b]).dense()) == _rows(d)
+    for name in ("raw", "on", "off"):
+        for q in (0, 1, 50, 90, 99, 99.9, 100):
+            assert w.percentile(name, q) == float(np.percentile(getattr(d, name), q))
+
+
+@pytest.mark.parametrize("origin,t,match", [
+    (0, [2**63 - 1], "too late"),
+    (0, [9223372036854775500], "too late"),   # its window [...5500, ...6000): > ...5807
+    (0, [0, 9223372036854775499], None),      # window [...5000, ...5500)
+    (2**63 - 501, [2**63 - 501, 2**63 - 2], None),  # window [2**63 - 501, 2**63 - 1)
+    (-2**62, [-2**62, 0, 2**62], r"more than 9223372036854775807 us"),
+])
+def test_times_whose_window_does_not_fit_int64_are_refused(origin, t, match):
+    wc = WindowCounter(500, origin)
+    t = np.array(t, dtype=np.int64)
+    if match is None:
+        out = WindowCounts.concatenate([wc.push(t, None, np.ones(t.size, np.int8)),
+                                        wc.flush()])
+        assert out.raw.sum() == t.size and 0 < out.end_us[-1] <= 2**63 - 1
+        return
+    with pytest.raises(DetectionError, match=match):
+        wc.push(t, None, np.ones(t.size, np.int8))
+    assert wc.origin_us == origin and len(wc.flush()) == 0  # nothing was counted
+
+
+def test_times_beyond_int64_are_refused():
+    with pytest.raises(DetectionError, match="too late"):
+        WindowCounter(500, 0).advance_to(2**63 - 1)
+    with pytest.raises(DetectionError, match="outside int64"):
+        WindowCounter(500, 0).advance_to(2**63)
+    with pytest.raises(DetectionError, match="outside int64"):
+        WindowCounter(500, -2**63)
+    with pytest.raises(ConfigError, match="longest window"):
+        WindowCounter(2**41)
+
+
+def test_events_in_a_window_reported_already_are_refused():
+    # (they were counted at a negative column: into the last bin of the buffer)
+    for step, first_open in ((500, 2_000), (250, 1_750)):
+        wc = WindowCounter(500, 0, step)
+        reported = wc.advance_to(2_000)
+        assert reported.next_start_us == wc.next_start_us == first_open
+        ok = 2_000  # the first time in no reported window
+        with pytest.raises(DetectionError, match="window already reported"):
+            wc.push(np.array([ok - 1]), None, np.ones(1, np.int8))
+        out = wc.push(np.array([ok, 2_600]), None, np.ones(2, np.int8))
+        assert out.start_us[0] == wc.next_start_us - len(out) * step and out.raw[0] == 1

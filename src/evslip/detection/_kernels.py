@@ -10,46 +10,66 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Row of each count in the bin buffer used by :func:`count_bins`.
+#: Row of each count in the bin arrays of :func:`sparse_bins` / :func:`report_windows`.
 ROW_RAW, ROW_EDGE, ROW_CORNER, ROW_ON, ROW_OFF = 0, 1, 2, 3, 4
 N_ROWS = 5
 
-#: Status codes returned by :func:`count_bins` (0 = fine).
+#: Status codes returned by :func:`sparse_bins` (0 = fine). ``OUT_OF_RANGE``: an event whose
+#: window could not be represented in int64 microseconds (see :func:`sparse_bins`).
 OK, UNSORTED, BAD_POLARITY, BAD_LABEL = 0, 1, 2, 3
+OUT_OF_RANGE, NEED_ROOM = 9, 11
 
 #: Detector modes of :func:`run_detector`.
 MODE_BASELINE, MODE_FEATURE, MODE_EDGE, MODE_CORNER = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
-def count_bins(t, labels, p, has_labels, t_prev, origin_us, bin_us, first_bin, out, inc=1):
-    """Add ``inc`` times the events to the bins of ``out`` (shape (5, nbins): raw, edge, corner,
-    on, off).
+def n_bins(t, origin_us, bin_us):
+    """Number of bins a sorted chunk fills (the room :func:`sparse_bins` needs)."""
+    nb = 0
+    if t.shape[0] == 0:
+        return nb
+    bin_end = t[0]
+    for i in range(t.shape[0]):
+        ti = t[i]
+        if ti >= bin_end:
+            d = ti - origin_us
+            if d < 0:
+                return nb + 1  # (sparse_bins refuses the chunk there)
+            nb += 1
+            bin_end = origin_us + d // bin_us * bin_us + bin_us
+    return nb
 
-    Bin ``b`` (absolute index) covers ``[origin + b*bin_us, origin + (b+1)*bin_us)``; column
-    ``b - first_bin`` of ``out`` holds it. ``t`` must be sorted and not before ``t_prev``
-    (the last time of the previous chunk) nor ``origin_us``; the caller sized ``out`` to hold
-    the bin of ``t[-1]``.
 
-    Returns ``(status, n_counted)``. With status ``OK`` all events were counted. Otherwise the
-    first ``n_counted`` events were counted (possibly into wrong bins) and one of them, or the
-    next one, is bad: calling again on ``t[:n_counted]`` with ``inc=-1`` undoes exactly what was
-    added, and the caller locates the offender.
+@njit(cache=True, nogil=True)
+def sparse_bins(t, labels, p, has_labels, t_prev, origin_us, bin_us, start_limit, idx, cnt):
+    """Count a chunk into its non-empty bins only: memory and time follow the events, never
+    the time they span.
+
+    Bin ``b`` (absolute index) covers ``[origin + b*bin_us, origin + (b+1)*bin_us)``. ``t`` must
+    be sorted, not before ``t_prev`` (the last time of the previous chunk) nor ``origin_us``.
+    A bin must start at or before ``start_limit`` (``INT64_MAX - window_us``: the end of every
+    window holding it fits int64), and an event may lie at most ``INT64_MAX`` us after the
+    origin.
+
+    Writes the ascending bin indices to ``idx[:nb]`` (int64) and their counts to
+    ``cnt[:, :nb]`` (int64, rows raw, edge, corner, on, off) and returns ``(status, i, nb)``:
+    ``OK``; ``NEED_ROOM`` when the buffers hold fewer bins (grow them to :func:`n_bins` and
+    call again; the buffers are not grown here: an array grown inside the loop costs 10x);
+    or a problem with one of the events up to ``i`` (the caller locates it; what was written
+    means nothing). Counts of the current bin live in registers until the bin changes (events
+    arrive sorted, so that happens once per bin); the tests per event are branch-free.
     """
     n = t.shape[0]
     if n == 0:
-        return OK, 0
-    ncols = out.shape[1]
+        return OK, 0, 0
+    cap = min(idx.shape[0], cnt.shape[1])
     prev = t_prev
     unsorted = False
     bad_p = False
     bad_l = False
-    # Counts of the current bin live in registers and go to `out` when the bin changes: events
-    # arrive sorted, so that happens once per bin, not per event. Branch-free tests per event.
-    j = (t[0] - origin_us) // bin_us - first_bin
-    if j >= ncols:
-        return UNSORTED, 0
-    bin_end = origin_us + (first_bin + j + 1) * bin_us
+    j = -1
+    bin_end = t[0]  # the first event opens the first bin
     i_bin = 0
     c_on = 0
     c_edge = 0
@@ -57,20 +77,28 @@ def count_bins(t, labels, p, has_labels, t_prev, origin_us, bin_us, first_bin, o
     for i in range(n):
         ti = t[i]
         if ti >= bin_end:
-            out[ROW_RAW, j] += inc * (i - i_bin)
-            out[ROW_ON, j] += inc * c_on
-            out[ROW_OFF, j] += inc * (i - i_bin - c_on)
-            out[ROW_EDGE, j] += inc * c_edge
-            out[ROW_CORNER, j] += inc * c_corner
+            if j >= 0:
+                cnt[ROW_RAW, j] = i - i_bin
+                cnt[ROW_ON, j] = c_on
+                cnt[ROW_OFF, j] = i - i_bin - c_on
+                cnt[ROW_EDGE, j] = c_edge
+                cnt[ROW_CORNER, j] = c_corner
             c_on = 0
             c_edge = 0
             c_corner = 0
             i_bin = i
-            j = (ti - origin_us) // bin_us - first_bin
-            if j >= ncols:
-                # Later than t[-1], by which the caller sized `out`: the chunk is unsorted.
-                return UNSORTED, i
-            bin_end = origin_us + (first_bin + j + 1) * bin_us
+            d = ti - origin_us
+            if d < 0:  # before the origin (unsorted), or more than INT64_MAX after it (wrapped)
+                return OUT_OF_RANGE, i, 0
+            b = d // bin_us
+            start = origin_us + b * bin_us
+            if start > start_limit:
+                return OUT_OF_RANGE, i, 0
+            j += 1
+            if j == cap:
+                return NEED_ROOM, i, 0
+            idx[j] = b
+            bin_end = start + bin_us
         unsorted |= ti < prev
         prev = ti
         pi = p[i]
@@ -81,18 +109,77 @@ def count_bins(t, labels, p, has_labels, t_prev, origin_us, bin_us, first_bin, o
             c_edge += li == 1
             c_corner += li == 2
             bad_l |= (li < 0) | (li > 2)
-    out[ROW_RAW, j] += inc * (n - i_bin)
-    out[ROW_ON, j] += inc * c_on
-    out[ROW_OFF, j] += inc * (n - i_bin - c_on)
-    out[ROW_EDGE, j] += inc * c_edge
-    out[ROW_CORNER, j] += inc * c_corner
+    cnt[ROW_RAW, j] = n - i_bin
+    cnt[ROW_ON, j] = c_on
+    cnt[ROW_OFF, j] = n - i_bin - c_on
+    cnt[ROW_EDGE, j] = c_edge
+    cnt[ROW_CORNER, j] = c_corner
+    nb = j + 1
     if unsorted:
-        return UNSORTED, n
+        return UNSORTED, n, nb
     if bad_p:
-        return BAD_POLARITY, n
+        return BAD_POLARITY, n, nb
     if bad_l:
-        return BAD_LABEL, n
-    return OK, n
+        return BAD_LABEL, n, nb
+    return OK, n, nb
+
+
+@njit(cache=True, nogil=True)
+def report_windows(pidx, pcnt, k0, k1, m, run0, keep_run, origin_us, step_us):
+    """Windows ``k0 .. k1`` (absolute indices, inclusive) from the non-empty bins ``pidx``
+    (ascending, none before ``k0``) and their counts ``pcnt`` (5, nb); window ``k`` sums the
+    bins ``k .. k + m - 1``.
+
+    Lists every non-empty window, and of each run of empty windows its first ``keep_run``
+    (``run0``: the empty windows just before ``k0``, so a run goes on across calls); the rest
+    of a run is left out: a listed window followed by one that is not means the windows in
+    between are empty. Time and memory follow the bins, never ``k1 - k0``.
+
+    Returns ``(starts, sums, run)``: the listed windows' starts (int64[L]), their counts
+    (int64[5, L]) and the empty windows at the end of the range (for the next call).
+    """
+    nb = pidx.shape[0]
+    total = k1 - k0 + 1
+    if total <= 0:
+        return np.empty(0, dtype=np.int64), np.zeros((N_ROWS, 0), dtype=np.int64), run0
+    bound = nb * m + keep_run * (nb + 1)
+    cap = total if total < bound else bound
+    starts = np.empty(cap, dtype=np.int64)
+    sums = np.zeros((N_ROWS, cap), dtype=np.int64)
+    s = np.zeros(N_ROWS, dtype=np.int64)
+    lo = 0
+    hi = 0
+    n_out = 0
+    run = run0
+    k = k0
+    while k <= k1:
+        top = k + m - 1
+        while hi < nb and pidx[hi] <= top:
+            for r in range(N_ROWS):
+                s[r] += pcnt[r, hi]
+            hi += 1
+        while lo < hi and pidx[lo] < k:
+            for r in range(N_ROWS):
+                s[r] -= pcnt[r, lo]
+            lo += 1
+        if hi > lo:  # a bin holds at least one event: the window is not empty
+            starts[n_out] = origin_us + k * step_us
+            for r in range(N_ROWS):
+                sums[r, n_out] = s[r]
+            n_out += 1
+            run = 0
+            k += 1
+        elif run < keep_run:
+            starts[n_out] = origin_us + k * step_us
+            n_out += 1
+            run += 1
+            k += 1
+        else:  # the rest of the run is not listed: jump to the next window holding a bin
+            nxt = k1 + 1
+            if hi < nb and pidx[hi] - m + 1 < nxt:
+                nxt = pidx[hi] - m + 1
+            k = nxt
+    return starts[:n_out], sums[:, :n_out], run
 
 
 @njit(cache=True, nogil=True)
@@ -131,8 +218,12 @@ def warm_up() -> None:
     t = np.arange(4, dtype=np.int64)
     lab = np.zeros(4, dtype=np.int8)
     p = np.ones(4, dtype=np.int8)
-    out = np.zeros((N_ROWS, 4), dtype=np.int64)
-    count_bins(t, lab, p, True, np.int64(0), np.int64(0), np.int64(1), np.int64(0), out, 1)
+    idx = np.empty(4, dtype=np.int64)
+    cnt = np.empty((N_ROWS, 4), dtype=np.int64)
+    sparse_bins(t, lab, p, True, 0, 0, 1, 1000, idx, cnt)
+    n_bins(t, 0, 1)
+    report_windows(idx, cnt, np.int64(0), np.int64(3), np.int64(1), np.int64(0), np.int64(2),
+                   np.int64(0), np.int64(1))
     c = np.zeros(2, dtype=np.int64)
     thr = np.ones(3, dtype=np.float64)
     run_detector(0, c, c, c, thr, thr, False, np.zeros(2, dtype=np.bool_))
@@ -160,13 +251,14 @@ E_N_COLS = 12
 
 #: What :func:`fused_windows` does with the windows it closes.
 WIN_COUNT, WIN_SAMPLE, WIN_JUDGE = 0, 1, 2
-#: Its status codes (``OK`` as above; after an error nothing was changed).
-F_STOPPED, F_NEED_BINS, F_NEED_OUT, F_BEFORE_ORIGIN, F_LATE = 4, 5, 6, 7, 8
+#: Its status codes (``OK``, ``UNSORTED``... and ``OUT_OF_RANGE`` as above; after an error
+#: nothing was changed). ``F_GAP``: a silence longer than ``max_gap_us``.
+F_STOPPED, F_NEED_BINS, F_NEED_OUT, F_BEFORE_ORIGIN, F_LATE, F_GAP = 4, 5, 6, 7, 8, 10
 
 
 @njit(cache=True, nogil=True)
-def fused_windows(t, labels, p, has_labels, horizon, bound, action, tag, window_us, state, thr,
-                  bins, out, col, ep_out):  # pragma: no cover - compiled
+def fused_windows(t, labels, p, has_labels, horizon, bound, action, tag, window_us, max_gap_us,
+                  state, thr, bins, out, col, ep_out):  # pragma: no cover - compiled
     """Count a chunk, close the windows it completes and judge them, in one call.
 
     Tiling windows ``[origin + k*window_us, origin + (k+1)*window_us)``; ``state`` (int64, slots
@@ -174,9 +266,12 @@ def fused_windows(t, labels, p, has_labels, horizon, bound, action, tag, window_
     (5, n) holds the counts of the open windows (column 0 = window ``state[F_FIRST]``).
 
     1. Check the chunk (sorted, not before the previous event nor the origin, its first event
-       in no window closed already; polarity 0/1; labels 0-2 when ``has_labels``) and the room
-       in ``bins``/``out``/``ep_out``; on a problem return ``(status, index or room needed, 0)``
-       having changed nothing.
+       in no window closed already; polarity 0/1; labels 0-2 when ``has_labels``; no event
+       nor ``horizon`` more than ``max_gap_us`` after the newest time known before it, the
+       event, horizon or first open window: every window of a silence is closed and kept at
+       once; every window must end within int64, so an event's window starts at or before
+       ``INT64_MAX - window_us``) and the room in ``bins``/``out``/``ep_out``; on a problem
+       return ``(status, index (-1: the horizon) or room needed, 0)`` having changed nothing.
     2. Count the events; the horizon (every event before it has been seen) becomes
        ``max(horizon, last event)``.
     3. Close the complete windows (end <= horizon) in order, stopping before the first one that
@@ -193,12 +288,11 @@ def fused_windows(t, labels, p, has_labels, horizon, bound, action, tag, window_
     """
     n = t.shape[0]
     w = window_us
-    state[F_N_ONSET] = 0
-    state[F_N_EP] = 0
     origin = state[F_ORIGIN]
     last_t = state[F_LAST_T]
     hz = state[F_HORIZON]
     first = state[F_FIRST]
+    start_limit = 9223372036854775807 - w
     if n > 0:
         if origin == F_NONE:
             origin = t[0]
@@ -207,10 +301,22 @@ def fused_windows(t, labels, p, has_labels, horizon, bound, action, tag, window_
         if t[0] < origin + first * w:
             return F_LATE, 0, 0  # its window is closed already
         prev = t[0] if last_t == F_NONE else last_t
+        # the newest time known: the first open window, the newest event, the horizon
+        front = origin + first * w
+        if hz != F_NONE and hz > front:
+            front = hz
         for i in range(n):
             ti = t[i]
             if ti < prev:
                 return UNSORTED, i, 0
+            ref = front if i == 0 else prev
+            gap = ti - ref  # (wraps negative beyond int64)
+            if ti > ref and (gap > max_gap_us or gap < 0):
+                return F_GAP, i, 0
+            if ti - origin < 0:  # more than INT64_MAX after the origin (wrapped)
+                return OUT_OF_RANGE, i, 0
+            if ti > start_limit and origin + (ti - origin) // w * w > start_limit:
+                return OUT_OF_RANGE, i, 0  # its window would end past int64
             prev = ti
             if p[i] != 0 and p[i] != 1:
                 return BAD_POLARITY, i, 0
@@ -225,15 +331,26 @@ def fused_windows(t, labels, p, has_labels, horizon, bound, action, tag, window_
     if horizon != F_NONE:
         if origin == F_NONE:
             origin = horizon
+        front = origin + first * w
+        if hz != F_NONE and hz > front:
+            front = hz
+        gap = horizon - front
+        if horizon > front and (gap > max_gap_us or gap < 0 or horizon - origin < 0):
+            return F_GAP, -1, 0
         if hz == F_NONE or horizon > hz:
             hz = horizon
     if origin == F_NONE or hz == F_NONE:
+        state[F_N_ONSET] = 0
+        state[F_N_EP] = 0
         return OK, 0, 0
-    n_complete = (hz - origin) // w - first
+    n_complete = 0 if hz < origin else (hz - origin) // w - first
     if n_complete < 0:
         n_complete = 0
     if n_complete > out.shape[1] - col or n_complete // 2 + 1 > ep_out.shape[0]:
         return F_NEED_OUT, n_complete, 0
+    # (checked: from here on the call succeeds)
+    state[F_N_ONSET] = 0
+    state[F_N_EP] = 0
     # 2. count (events sorted: the column changes once per window, not per event)
     if n > 0:
         j = (t[0] - origin) // w - first

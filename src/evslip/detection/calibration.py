@@ -128,10 +128,12 @@ class NoiseSampler:
         self._max = np.zeros(3, dtype=np.int64)
 
     def update(self, counts: WindowCounts) -> None:
+        # every window stood for counts (a long silence is listed compactly; its windows
+        # left out are empty, below any maximum)
         if len(counts):
             self._max = np.maximum(self._max, [counts.raw.max(), counts.edge.max(),
                                                counts.corner.max()])
-            self.n_windows += len(counts)
+        self.n_windows += counts.n_windows
 
     def thresholds(self, *, sbias: float = DEFAULT_SBIAS, floor: float = DEFAULT_FLOOR,
                    min_windows: int = MIN_SAMPLING_WINDOWS) -> Thresholds:
@@ -218,21 +220,22 @@ def sampling_warnings(sampling: WindowCounts, rest: WindowCounts | None = None) 
     out: list[str] = []
     if len(sampling) == 0:
         return out
+    # percentiles over every window stood for (those a long silence leaves out are zeros)
     for c in CHANNELS:
         x = getattr(sampling, c)
         peak = int(x.max())
         if peak == 0:
             continue
-        if x.size >= MIN_QUIET_WINDOWS:
-            p99 = float(np.percentile(x, 99))
+        if sampling.n_windows >= MIN_QUIET_WINDOWS:
+            p99 = sampling.percentile(c, 99)
             if peak > QUIET_FACTOR * (p99 + 1):
                 t = int(sampling.start_us[int(np.argmax(x))])
                 out.append(f"the sampling interval holds a burst: {peak} {c} events in the "
                            f"window at {t} us, {peak / (p99 + 1):.0f}x (its 99th percentile "
                            f"{p99:g} + 1); the {c} threshold is set by it (motion during "
                            "sampling?)")
-        if rest is not None and len(rest) >= MIN_QUIET_WINDOWS:
-            p90 = float(np.percentile(getattr(rest, c), 90))
+        if rest is not None and rest.n_windows >= MIN_QUIET_WINDOWS:
+            p90 = rest.percentile(c, 90)
             if peak > QUIET_FACTOR * (p90 + 1):
                 out.append(f"the sampled {c} threshold ({peak} events per window) is "
                            f"{peak / (p90 + 1):.0f}x (the 90th percentile {p90:g} + 1) of the "

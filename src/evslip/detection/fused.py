@@ -59,6 +59,10 @@ _NONE = K.F_NONE
 _INF = np.iinfo(np.int64).max
 _NO_LABELS = np.zeros(0, dtype=np.int8)
 _BLOCK = 4096
+#: Longest silence accepted, in windows (2**21: 17.5 min of 500 us windows). Every window of a
+#: silence is closed and kept (the online loop acts on each), so a clock jump of 10**6 s would
+#: ask for 2e9 windows at once (200 GB): it is refused, naming the limit.
+MAX_GAP_WINDOWS = 1 << 21
 
 
 class FusedWindowDetector:
@@ -74,19 +78,38 @@ class FusedWindowDetector:
         Start of window 0; ``None``: the first event (or the first ``horizon_us``).
     block:
         Columns of each output block.
+    max_gap_windows:
+        Longest silence accepted (default :data:`MAX_GAP_WINDOWS`): an event or a horizon
+        more than ``max_gap_windows * window_us`` after the newest time known before it (the
+        previous event, horizon, or the first open window) is a :class:`DetectionError`.
+
+    Times: an event's window must end within int64 microseconds (times up to about
+    ``INT64_MAX - window_us``).
     """
 
     def __init__(self, approach: str, window_us: int = DEFAULT_WINDOW_US,
-                 origin_us: int | None = None, *, block: int = _BLOCK) -> None:
+                 origin_us: int | None = None, *, block: int = _BLOCK,
+                 max_gap_windows: int = MAX_GAP_WINDOWS) -> None:
         if approach not in APPROACHES:
             raise ConfigError(f"unknown approach {approach!r}; expected one of "
                               f"{', '.join(APPROACHES)}")
         self.approach = approach
         self.window_us, _ = check_window(window_us)
+        if isinstance(max_gap_windows, bool) or not isinstance(max_gap_windows,
+                                                               (int, np.integer)) \
+                or not 1 <= max_gap_windows <= _INF // self.window_us:
+            raise ConfigError(f"max_gap_windows must be a positive integer (windows), got "
+                              f"{max_gap_windows!r}")
+        self.max_gap_windows = int(max_gap_windows)
+        self._max_gap_us = self.max_gap_windows * self.window_us
         self.state = np.zeros(K.F_N_STATE, dtype=np.int64)
         self.state[[K.F_ORIGIN, K.F_LAST_T, K.F_HORIZON]] = _NONE
         if origin_us is not None:
-            self.state[K.F_ORIGIN] = int(origin_us)
+            origin_us = _time(origin_us, "origin_us")
+            if origin_us > _INF - self.window_us:
+                raise DetectionError(f"origin_us={origin_us} is too late: a window starting "
+                                     f"there would end after {_INF} us (int64)")
+            self.state[K.F_ORIGIN] = origin_us
         self.state[K.F_APPROACH] = APPROACHES[approach]
         self.thr = np.zeros(6, dtype=np.float64)
         self.thresholds: Thresholds | None = None
@@ -224,22 +247,20 @@ class FusedWindowDetector:
                 raise DetectionError(f"{lab.shape[0]} labels for {t.shape[0]} events")
         if t.ndim != 1 or p.shape != t.shape:
             raise DetectionError(f"t and p must be 1-D of equal length, got {t.shape} and {p.shape}")
-        return self._run(t, lab, p, has, _NONE if horizon_us is None else int(horizon_us),
-                         _INF if bound_us is None else int(bound_us), action, tag)
+        return self._run(t, lab, p, has, _horizon(horizon_us), _bound(bound_us), action, tag)
 
     def close(self, *, horizon_us: int | None = None, bound_us: int | None = None,
               action: int = COUNT, tag: int = 0) -> tuple[int, int, bool]:
         """:meth:`push` without events."""
-        return self._run(_EMPTY_T, _NO_LABELS, _NO_LABELS, False,
-                         _NONE if horizon_us is None else int(horizon_us),
-                         _INF if bound_us is None else int(bound_us), action, tag)
+        return self._run(_EMPTY_T, _NO_LABELS, _NO_LABELS, False, _horizon(horizon_us),
+                         _bound(bound_us), action, tag)
 
     def _run(self, t, lab, p, has, horizon, bound, action, tag) -> tuple[int, int, bool]:
         while True:
             a = self.col
             status, info, n = K.fused_windows(t, lab, p, has, horizon, bound, action, tag,
-                                              self.window_us, self.state, self.thr, self.bins,
-                                              self.out, a, self.ep_out)
+                                              self.window_us, self._max_gap_us, self.state,
+                                              self.thr, self.bins, self.out, a, self.ep_out)
             if status == K.OK or status == K.F_STOPPED:
                 self.col = a + n
                 return a, a + n, status == K.F_STOPPED
@@ -255,9 +276,37 @@ class FusedWindowDetector:
                 self.ep_out = np.zeros((size // 2 + 2, K.E_N_COLS), dtype=np.int64)
                 self.col = 0
             else:
-                raise DetectionError(self._problem(status, int(info), t, lab if has else None, p))
+                raise DetectionError(self._problem(status, int(info), t, lab if has else None, p,
+                                                   horizon))
 
-    def _problem(self, status: int, i: int, t, labels, p) -> str:
+    def _problem(self, status: int, i: int, t, labels, p, horizon: int = _NONE) -> str:
+        if status == K.F_GAP:
+            st = self.state
+            origin = self.origin_us if self.origin_us is not None else (
+                int(t[0]) if len(t) else horizon)
+            front = origin + int(st[K.F_FIRST]) * self.window_us
+            if st[K.F_HORIZON] != _NONE:
+                front = max(front, int(st[K.F_HORIZON]))
+            if i < 0:
+                what, when = "the horizon", horizon
+                ref = max(front, int(t[-1])) if len(t) else front
+            else:
+                what, when = "an event", int(t[i])
+                ref = front if i == 0 else int(t[i - 1])
+            limit_s = self._max_gap_us / 1e6
+            return (f"{what} at t={when} us comes {when - ref} us ({(when - ref) / 1e6:g} s) "
+                    f"after the previous time known ({ref} us): a silence longer than "
+                    f"max_gap_windows={self.max_gap_windows} windows of {self.window_us} us "
+                    f"({limit_s:g} s) is refused (every window of it would be closed and kept "
+                    "at once); a clock jump? split the recording there")
+        if status == K.OUT_OF_RANGE:
+            origin = self.origin_us if self.origin_us is not None else int(t[0])
+            ti = int(t[i])
+            if ti - origin > _INF:
+                return (f"event at t={ti} us lies more than {_INF} us (int64) after the window "
+                        f"origin {origin} us")
+            return (f"event at t={ti} us is too late: its window would end after {_INF} us "
+                    f"(int64); times up to {_INF - self.window_us} us are accepted")
         if status == K.F_BEFORE_ORIGIN:
             return (f"event at t={int(t[0])} us is before the window origin "
                     f"{self.origin_us} us")
@@ -287,6 +336,28 @@ class FusedWindowDetector:
 
 
 _EMPTY_T = np.zeros(0, dtype=np.int64)
+
+
+def _time(value, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise DetectionError(f"{what} must be an integer number of microseconds, got {value!r}")
+    value = int(value)
+    if not _NONE < value <= _INF:
+        raise DetectionError(f"{what}={value} is outside int64 microseconds")
+    return value
+
+
+def _horizon(horizon_us) -> int:
+    return _NONE if horizon_us is None else _time(horizon_us, "horizon_us")
+
+
+def _bound(bound_us) -> int:
+    if bound_us is None:
+        return _INF
+    if isinstance(bound_us, (int, np.integer)) and not isinstance(bound_us, bool) \
+            and int(bound_us) > _INF:
+        return _INF  # a bound past int64 time is never reached
+    return _time(bound_us, "bound_us")
 
 
 def warm_up() -> None:
