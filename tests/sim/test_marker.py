@@ -119,13 +119,21 @@ def _run_mask(runs, shape):
     return mask
 
 
-@pytest.mark.parametrize("shape", ["square", "circle", "triangle", "texture"])
-def test_incremental_renders_of_any_pose_sequence_equal_fresh_renders(shape):
+_BLACK_AND_GREY = np.where(np.random.default_rng(5).random((4, 7)) < 0.5, 0.0,
+                           np.random.default_rng(6).uniform(0, 1, (4, 7)))
+
+
+@pytest.mark.parametrize("shape,kwargs", [
+    ("square", {}), ("circle", {}), ("triangle", {}), ("texture", {}),
+    ("square", dict(marker_reflectance=0.0)),      # black: no rounding flicker inside
+    ("texture", dict(texture=_BLACK_AND_GREY)),    # texels of 0 and equal neighbours
+])
+def test_incremental_renders_of_any_pose_sequence_equal_fresh_renders(shape, kwargs):
     """Sub-pixel steps (redrawn sparsely, along the edges), at the border too, jumps that
     overlap the old box partly or not at all, out of view and back: always bit-identical to
     a fresh render, and the reported runs / box hold every changed pixel."""
-    r = MarkerRenderer(CAM, shape, size_mm=8.0)
-    fresh = MarkerRenderer(CAM, shape, size_mm=8.0)
+    r = MarkerRenderer(CAM, shape, size_mm=8.0, **kwargs)
+    fresh = MarkerRenderer(CAM, shape, size_mm=8.0, **kwargs)
     buf = np.empty(CAM.geometry.shape, dtype=np.float32)
     rng = np.random.default_rng(11)
     pose = np.array([0.0, 0.0, 0.1])

@@ -110,6 +110,43 @@ def accumulate_polygon(acc, us, vs, u0, v0):
                         vs[(k + 1) % n] - v0, 1.0)
 
 
+#: Coverages within this of 0 or 1, and texture values within this of the value of the texel
+#: under the pixel centre, are snapped to it: the running row sum carries rounding noise of
+#: ~1e-16 that depends on where the edges to the left lie, and a pixel inside a texel of
+#: reflectance 0 (or inside a black polygon) would otherwise flicker in float32 from pose to
+#: pose although nothing covers it differently.
+SNAP = 1e-12
+
+
+@njit(cache=True)
+def polygon_value(s, face, delta):
+    """A pixel's reflectance from its running coverage sum ``s`` (either orientation)."""
+    cov = min(abs(s), 1.0)
+    if cov > 1.0 - SNAP:
+        cov = 1.0
+    elif cov < SNAP:
+        cov = 0.0
+    return face + delta * cov
+
+
+@njit(cache=True)
+def texture_value(s, face, lo, hi, texture, x, y, ou, ov, au, av, bu, bv):
+    """A pixel's reflectance from its running sum ``s``; ``(x, y)`` local to the buffer whose
+    texel grid starts at ``(ou, ov)`` (see :func:`texture_frame`)."""
+    val = min(max(face + s, lo), hi)
+    pu = x + 0.5 - ou
+    pv = y + 0.5 - ov
+    a = (pu * au + pv * av) / (au * au + av * av)
+    b = (pu * bu + pv * bv) / (bu * bu + bv * bv)
+    trows, tcols = texture.shape
+    c = face
+    if a >= 0.0 and b >= 0.0 and a < tcols and b < trows:
+        c = texture[int(b), int(a)]
+    if abs(val - c) < SNAP:
+        val = c
+    return val
+
+
 @njit(cache=True)
 def blend_coverage(out, acc, u0, v0, face, marker):
     """Write ``face + (marker - face) * coverage`` for the part of ``acc`` inside ``out``.
@@ -133,8 +170,7 @@ def blend_coverage(out, acc, u0, v0, face, marker):
             s += acc[r, k]
         for k in range(k0, k1):
             s += acc[r, k]
-            cov = min(abs(s), 1.0)
-            out[y, u0 + k] = np.float32(face + delta * cov)
+            out[y, u0 + k] = np.float32(polygon_value(s, face, delta))
     return y0, y1, x0, x1
 
 
@@ -277,7 +313,9 @@ def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, fac
     rv0 = max(iv0, 0)
     rv1 = min(iv1, height)
     acc = np.zeros((rv1 - rv0, iu1 - iu0 + 2))
-    texture_accumulate(acc, texture, face, ou - iu0, ov - rv0, au, av, bu, bv)
+    lou = ou - iu0
+    lov = ov - rv0
+    texture_accumulate(acc, texture, face, lou, lov, au, av, bu, bv)
     lo, hi = texture_range(texture, face)
     y0 = rv0
     y1 = rv1
@@ -292,7 +330,8 @@ def draw_texture(out, texture, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v, fac
             s += acc[row, k]
         for k in range(k0, k1):
             s += acc[row, k]
-            out[y, iu0 + k] = np.float32(min(max(face + s, lo), hi))
+            out[y, iu0 + k] = np.float32(texture_value(s, face, lo, hi, texture, k, row, lou,
+                                                       lov, au, av, bu, bv))
     return y0, y1, x0, x1
 
 
@@ -359,6 +398,45 @@ def _edge_intervals(iv, niv, y_lo, y_hi, ua, va, ub, vb, m):
 
 
 @njit(cache=True)
+def _chain_intervals(iv, niv, y_lo, y_hi, us, vs, start, step, length, m):
+    """:func:`_edge_intervals` for a chain of a convex polygon running down in ``v`` (the
+    vertices ``start, start + step, ...``, ``length`` of them, modulo n), in one sweep: per
+    row, the chain's extent within ``m`` of the row strip, one interval."""
+    n = us.shape[0]
+    v_first = vs[start]
+    v_last = vs[(start + step * (length - 1)) % n]
+    r_first = max(int(math.floor(v_first - m)), y_lo)
+    r_last = min(int(math.floor(v_last + m)), y_hi - 1)
+    seg = 0
+    for r in range(r_first, r_last + 1):
+        wt = min(max(r - m, v_first), v_last)
+        wb = max(min(r + 1 + m, v_last), v_first)
+        while seg < length - 2 and vs[(start + step * (seg + 1)) % n] < wt:
+            seg += 1
+        ka = (start + step * seg) % n
+        kb = (start + step * (seg + 1)) % n if length > 1 else ka
+        if vs[kb] > vs[ka]:
+            u = us[ka] + (wt - vs[ka]) * (us[kb] - us[ka]) / (vs[kb] - vs[ka])
+        else:
+            u = us[ka]
+        lo = u
+        hi = u
+        t = seg + 1
+        while t < length:
+            kt = (start + step * t) % n
+            if vs[kt] > wb:
+                kp = (start + step * (t - 1)) % n
+                u = us[kp] + (wb - vs[kp]) * (us[kt] - us[kp]) / (vs[kt] - vs[kp])
+                lo = min(lo, u)
+                hi = max(hi, u)
+                break
+            lo = min(lo, us[kt])
+            hi = max(hi, us[kt])
+            t += 1
+        _add_interval(iv, niv, r, int(math.floor(lo - m)) - 1, int(math.floor(hi + m)) + 2)
+
+
+@njit(cache=True)
 def _merge_intervals(iv, niv, y):
     """Sort row ``y``'s intervals and merge those that overlap or are 2 px apart or less."""
     n = niv[y]
@@ -388,12 +466,13 @@ def _merge_intervals(iv, niv, y):
 
 @njit(cache=True)
 def _sparse_walk(out, acc, u0, rv0, iv, niv, y_lo, y_hi, mode, face, p1, p2, row_ptr,
-                 run_x0, run_x1):
+                 run_x0, run_x1, texture, grid):
     """Recompute the pixels of the merged row intervals from ``acc`` (origin ``(u0, rv0)``:
     the new outline's own buffer, as a full redraw has it); record them as runs.
 
-    ``mode`` 0: polygon, ``face + p1 * min(|s|, 1)`` (``p1`` = marker - face); 1: texture,
-    ``clip(face + s, p1, p2)``. Pixels outside ``acc`` get the face. Returns the run count;
+    ``mode`` 0: polygon, :func:`polygon_value` (``p1`` = marker - face); 1: texture,
+    :func:`texture_value` (``p1, p2`` = its range, ``grid`` = the local ``(ou, ov, au, av,
+    bu, bv)``). Pixels outside ``acc`` get the face. Returns the run count;
     ``row_ptr`` (H + 1) indexes ``run_x0``, ``run_x1`` per sensor row.
     """
     height, width = out.shape
@@ -415,9 +494,10 @@ def _sparse_walk(out, acc, u0, rv0, iv, niv, y_lo, y_hi, mode, face, p1, p2, row
                 if has_acc and k >= 0 and k < cols:
                     s += acc[r, k]
                     if mode == 0:
-                        val = face + p1 * min(abs(s), 1.0)
+                        val = polygon_value(s, face, p1)
                     else:
-                        val = min(max(face + s, p1), p2)
+                        val = texture_value(s, face, p1, p2, texture, k, r, grid[0], grid[1],
+                                            grid[2], grid[3], grid[4], grid[5])
                 else:
                     val = face
                 if x >= 0 and x < width:
@@ -471,12 +551,20 @@ def redraw_polygon(out, verts, old_pose, new_pose, cx, cy, inv_mm_per_px, face, 
     accumulate_polygon(acc, us, vs, umin, rv0)
     y_lo = max(min(vmin, int(math.floor(ov_s.min()))) - 1, 0)
     y_hi = min(max(vmax, int(math.ceil(ov_s.max()))) + 1, height)
-    # the old edges lie within SPARSE_MAX_PX of the new ones (their points moved less)
+    # the old edges lie within SPARSE_MAX_PX of the new ones (their points moved less); the
+    # outline is convex: two chains from its top vertex down to its bottom one
+    top = 0
+    bot = 0
     for k in range(n):
-        k1 = (k + 1) % n
-        _edge_intervals(iv, niv, y_lo, y_hi, us[k], vs[k], us[k1], vs[k1], SPARSE_MAX_PX)
+        if vs[k] < vs[top]:
+            top = k
+        if vs[k] > vs[bot]:
+            bot = k
+    _chain_intervals(iv, niv, y_lo, y_hi, us, vs, top, 1, (bot - top) % n + 1, SPARSE_MAX_PX)
+    _chain_intervals(iv, niv, y_lo, y_hi, us, vs, top, -1, (top - bot) % n + 1, SPARSE_MAX_PX)
     n_runs = _sparse_walk(out, acc, umin, rv0, iv, niv, y_lo, y_hi, 0, face, marker - face,
-                          0.0, row_ptr, run_x0, run_x1)
+                          0.0, row_ptr, run_x0, run_x1, np.zeros((1, 1)),
+                          (0.0, 0.0, 1.0, 0.0, 0.0, 1.0))
     return True, rv0, rv1, max(umin, 0), min(umin + acc.shape[1], width), n_runs
 
 
@@ -538,14 +626,16 @@ def redraw_texture(out, texture, old_frame, new_frame, texel_px_u, texel_px_v, f
     rv0 = max(iv0, 0)
     rv1 = min(iv1, height)
     acc = np.zeros((rv1 - rv0, iu1 - iu0 + 2))
-    texture_accumulate(acc, texture, face, ou - iu0, ov - rv0, au, av, bu, bv)
+    lou = ou - iu0
+    lov = ov - rv0
+    texture_accumulate(acc, texture, face, lou, lov, au, av, bu, bv)
     lo, hi = texture_range(texture, face)
     y_lo = max(min(iv0, int(math.floor(o_vmin))) - 1, 0)
     y_hi = min(max(iv1, int(math.ceil(o_vmax))) + 1, height)
     # the old grid lines lie within SPARSE_MAX_PX of the new ones (their points moved less)
     _texture_edge_intervals(iv, niv, y_lo, y_hi, texture, face, ou, ov, au, av, bu, bv)
     n_runs = _sparse_walk(out, acc, iu0, rv0, iv, niv, y_lo, y_hi, 1, face, lo, hi, row_ptr,
-                          run_x0, run_x1)
+                          run_x0, run_x1, texture, (lou, lov, au, av, bu, bv))
     return True, rv0, rv1, max(iu0, 0), min(iu0 + acc.shape[1], width), n_runs
 
 
