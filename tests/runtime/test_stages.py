@@ -14,10 +14,11 @@ def test_shipped_task_files_load():
     paper = load_task(files("evslip") / "data" / "task_paper.toml")
     assert (paper.window_us, paper.sampling_us, paper.grasp_us, paper.monitoring_us) == \
         (500, 1_000_000, 200_000, None)
-    assert paper.edge_range == (0.0, 150.0) and paper.timed
+    assert paper == TASK_PRESETS["paper"] and paper.edge_range is None and paper.timed
     ext = load_task(files("evslip") / "data" / "task_external.toml")
     assert ext.sampling_us is None and ext.grasp_us is None and not ext.timed
     assert (ext.min_force_pct, ext.max_force_pct) == (20.0, 80.0)
+    assert ext.name == "external-example"  # other forces than the preset: another name
 
 
 @pytest.mark.parametrize("text,line,needle", [

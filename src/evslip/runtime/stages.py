@@ -22,7 +22,11 @@ from enum import IntEnum
 from pathlib import Path
 from typing import Any
 
+from evslip.detection.windows import MAX_WINDOW_US
 from evslip.errors import ConfigError
+
+#: Event times are int64 microseconds: a stage time or duration beyond it cannot be reached.
+INT64_MAX = (1 << 63) - 1
 
 
 class Stage(IntEnum):
@@ -107,16 +111,23 @@ class TaskScript:
         if self.approach not in APPROACHES:
             raise ConfigError(f"task approach must be one of {APPROACHES}, got {self.approach!r}")
         if not isinstance(self.window_us, int) or isinstance(self.window_us, bool) \
-                or self.window_us <= 0:
-            raise ConfigError(f"task window_us must be a positive integer, got {self.window_us!r}")
+                or not 0 < self.window_us <= MAX_WINDOW_US:
+            raise ConfigError(f"task window_us must be a positive integer of at most "
+                              f"{MAX_WINDOW_US} us (2**40), got {self.window_us!r}")
         if not (0.0 <= float(self.sbias) < 10.0):
             raise ConfigError(f"task sbias must be in [0, 10), got {self.sbias!r}")
         for name in ("sampling_us", "grasp_us", "monitoring_us", "deadline_us"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or isinstance(value, bool)
-                                      or value < 0):
-                raise ConfigError(f"task {name} must be a non-negative integer or None, "
-                                  f"got {value!r}")
+                                      or not 0 <= value <= INT64_MAX):
+                raise ConfigError(f"task {name} must be None or an integer from 0 to "
+                                  f"{INT64_MAX} us (int64), got {value!r}")
+        if self.start_us is not None and (
+                not isinstance(self.start_us, int) or isinstance(self.start_us, bool)
+                or not -INT64_MAX <= self.start_us <= INT64_MAX - self.window_us):
+            raise ConfigError(f"task start_us must be None or an integer from {-INT64_MAX} to "
+                              f"{INT64_MAX - self.window_us} us (its first window must end "
+                              f"within int64), got {self.start_us!r}")
         if self.sampling_us is not None and self.sampling_us < self.window_us:
             raise ConfigError(f"task sampling_us={self.sampling_us} is shorter than one window "
                               f"({self.window_us} us): no noise could be sampled")
@@ -145,8 +156,11 @@ class TaskScript:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-#: Named task presets. ``paper``: 1 s of noise sampling, 0.2 s grasp, monitor until the end.
-#: ``external``: every stage waits for a trigger (the ROS services or :meth:`Pipeline.trigger`).
+#: Named task presets. ``paper``: 1 s of noise sampling, 0.2 s grasp, monitor until the end,
+#: with the paper controller's default input ranges (edges 0-100, corners 0-30: the paper gives
+#: no numbers; see docs/control.md); ``evslip/data/task_paper.toml`` is this preset written out
+#: (tested equal). ``external``: every stage waits for a trigger (the ROS services or
+#: :meth:`Pipeline.trigger`).
 TASK_PRESETS: dict[str, TaskScript] = {
     "paper": TaskScript(name="paper"),
     "external": TaskScript(name="external", sampling_us=None, grasp_us=None),
@@ -295,7 +309,8 @@ class StageMachine:
         duration = self._duration()
         if duration is None or self.stage_start_us is None:
             return None
-        return self.stage_start_us + duration
+        # (a time past int64 is never reached by an event: int64's end stands for it)
+        return min(self.stage_start_us + duration, INT64_MAX)
 
     def _next_stage(self) -> Stage:
         if self.stage == Stage.SAMPLING and self._resume is not None:
@@ -355,6 +370,11 @@ class StageMachine:
         stage the task was in (a task in GRASPING or MONITORING keeps its grasp)."""
         if self.stage == Stage.DONE:
             raise ConfigError("the task is DONE; it cannot be re-calibrated")
+        if duration_us is not None and (
+                not isinstance(duration_us, int) or isinstance(duration_us, bool)
+                or not 0 <= duration_us <= INT64_MAX):
+            raise ConfigError(f"recalibration duration must be an integer from 0 to "
+                              f"{INT64_MAX} us (int64), got {duration_us!r}")
         if duration_us is not None and duration_us < self.task.window_us:
             raise ConfigError(f"recalibration of {duration_us} us is shorter than one window "
                               f"({self.task.window_us} us)")
