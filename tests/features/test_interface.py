@@ -156,3 +156,55 @@ def test_strided_and_read_only_chunks_label_like_plain_ones(name):
     for got in (strided, read_only):
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
+
+
+# -- issue 15 item 9: the state's memory is checked before it is made ----------------------
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+@pytest.mark.parametrize("size", [(240, 180), (346, 260), (333, 77), (1280, 720)])
+def test_state_nbytes_is_the_state_made(name, size):
+    det = make_detector(name, geometry=SensorGeometry(*size))
+    made = sum(a.nbytes for a in det.state.values())
+    assert abs(det.state_nbytes() - made) <= 16 * (sum(size) // 8 + 2)  # e-Harris: 8 x 8 cells
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_a_huge_sensor_is_refused_before_its_state_is_made(name):
+    # 65535 x 65535 asked numpy for 64 GiB (ARC*: 128 GiB): a MemoryError traceback
+    with pytest.raises(ConfigError) as err:
+        make_detector(name, geometry=SensorGeometry(65535, 65535))
+    text = str(err.value)
+    assert "65535 x 65535" in text and "2147483648 bytes" in text
+    assert "EVSLIP_MAX_STATE_BYTES" in text
+    need = int(text.split(" needs ")[1].split(" bytes")[0])
+    assert need >= 65535 * 65535 * 16
+
+
+def test_the_state_limit_is_overridable(monkeypatch):
+    g = SensorGeometry(300, 200)
+    need = make_detector("fast", geometry=g).state_nbytes()
+    monkeypatch.setenv("EVSLIP_MAX_STATE_BYTES", str(need - 1))
+    with pytest.raises(ConfigError, match=f"needs {need} bytes .*limit of {need - 1} bytes"):
+        make_detector("fast", geometry=g)
+    monkeypatch.setenv("EVSLIP_MAX_STATE_BYTES", str(need))
+    assert make_detector("fast", geometry=g).state["sae"].nbytes == need
+    monkeypatch.setenv("EVSLIP_MAX_STATE_BYTES", "lots")
+    with pytest.raises(ConfigError, match="EVSLIP_MAX_STATE_BYTES='lots' is not a positive"):
+        make_detector("fast", geometry=g)
+
+
+@pytest.mark.parametrize("argv", [
+    ["features", "{src}", "--width", "65535", "--height", "65535"],
+    ["detect", "{src}", "--approach", "feature", "--sampling", "0:0.001", "--width", "65535",
+     "--height", "65535"],
+])
+def test_cli_names_the_sensor_size_and_the_limit(tmp_path, capsys, argv):
+    from evslip.cli.main import main
+
+    src = tmp_path / "ev.txt"
+    src.write_text("".join(f"0.{k:06d} {k % 50} 3 1\n" for k in range(0, 3000, 10)))
+    assert main([a.format(src=src) for a in argv]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and "65535 x 65535 sensor needs" in lines[0]
+    assert "Traceback" not in err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
@@ -10,6 +11,30 @@ import numpy as np
 
 from evslip.core import DAVIS240C, EVENT_DTYPE, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
+
+#: Most bytes a detector's state (its per-pixel arrays) may take: 2 GiB. e-Harris needs about
+#: 16 bytes per pixel (32 with two threads), e-FAST 16 and ARC* 32, so this admits sensors up
+#: to 8192 x 8192 (ARC*: 8192 x 4096); a 65535 x 65535 sensor (a mistyped --width/--height or a
+#: corrupt header) would need 64 to 128 GiB. Raise it with the environment variable
+#: :data:`STATE_BYTES_ENV`.
+MAX_STATE_BYTES = 2 << 30
+#: Environment variable overriding :data:`MAX_STATE_BYTES` (bytes, a positive integer).
+STATE_BYTES_ENV = "EVSLIP_MAX_STATE_BYTES"
+
+
+def max_state_bytes() -> int:
+    """The state limit in force: ``$EVSLIP_MAX_STATE_BYTES`` if set, else
+    :data:`MAX_STATE_BYTES`."""
+    text = os.environ.get(STATE_BYTES_ENV, "").strip()
+    if not text:
+        return MAX_STATE_BYTES
+    try:
+        value = int(text.replace("_", ""))
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise ConfigError(f"{STATE_BYTES_ENV}={text!r} is not a positive integer (bytes)")
+    return value
 
 
 def _split_checked(*args):
@@ -67,13 +92,57 @@ class FeatureDetector(ABC):
         """The frozen parameter dataclass."""
         return self._config
 
+    def state_nbytes(self, geometry: SensorGeometry | None = None) -> int:
+        """Bytes of the state for ``geometry`` (default: the detector's), without making it.
+
+        Measured on four small states (16 and 32 pixels a side) and extended to the sensor:
+        a state is arrays over the pixels, padded and per polarity, whose size is bilinear in
+        width and height (exact for e-FAST and ARC*; e-Harris's 8 x 8 cell table rounds, within
+        a few bytes per cell row).
+        """
+        g = self._geometry if geometry is None else geometry
+        saved = self._geometry
+
+        def size(w: int, h: int) -> int:
+            self._geometry = SensorGeometry(w, h)
+            try:
+                return sum(int(a.nbytes) for a in self._new_state().values())
+            finally:
+                self._geometry = saved
+
+        b11, b12, b21, b22 = size(16, 16), size(32, 16), size(16, 32), size(32, 32)
+        d = (b22 - b12 - b21 + b11) / 256.0          # per pixel
+        bw = (b12 - b11) / 16.0 - 16.0 * d           # per column
+        bh = (b21 - b11) / 16.0 - 16.0 * d           # per row
+        a = b11 - 16.0 * (bw + bh) - 256.0 * d
+        return max(0, int(round(a + bw * g.width + bh * g.height + d * g.width * g.height)))
+
+    def _check_state_size(self) -> None:
+        g = self._geometry
+        need = self.state_nbytes()
+        limit = max_state_bytes()
+        if need > limit:
+            raise ConfigError(
+                f"the {self.name} detector's state for a {g.width} x {g.height} sensor needs "
+                f"{need} bytes ({need / 2**30:.1f} GiB), more than the limit of {limit} bytes "
+                f"({limit / 2**30:.1f} GiB): check the sensor size (--width / --height, or the "
+                f"file's header), or raise the limit with {STATE_BYTES_ENV}=<bytes>")
+
     @property
     def geometry(self) -> SensorGeometry:
         """Sensor size the state is allocated for."""
         return self._geometry
 
     def reset(self) -> None:
-        """Forget every event seen: a fresh state, as after construction."""
+        """Forget every event seen: a fresh state, as after construction.
+
+        Raises
+        ------
+        ConfigError
+            The state for this sensor size would take more than :func:`max_state_bytes`
+            (checked before anything is allocated).
+        """
+        self._check_state_size()
         self.state: dict[str, np.ndarray] = self._new_state()
         self._bound: Callable[..., None] | None = None  # _bind() on the first chunk
         self._bound_to: dict[str, np.ndarray] | None = None
