@@ -60,3 +60,29 @@ def test_control_reports_clipped_inputs(capsys, edge, corner, clipped):
     assert main(["control", "--edge", str(edge), "--corner", str(corner)]) == 0
     err = capsys.readouterr().err
     assert err.count("was clipped") == len(clipped)
+
+
+def test_experiment_makes_its_output_folder(tmp_path, monkeypatch):
+    """The README's `--out results/` on a fresh clone: the folder does not exist yet (the
+    checks before any trial refused `all` there: "cannot create results/report.html")."""
+    from click.testing import CliRunner
+
+    from evslip.cli.main import cli
+
+    out = tmp_path / "new" / "results"
+    r = CliRunner().invoke(cli, ["experiment", "detectors", "--trials", "1", "--quick",
+                                 "--quiet", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert (out / "detectors" / "results.json").is_file()
+    # `all` passes the same checks (the run itself is the quick smoke test's job)
+    import evslip.experiments.protocols as protocols
+
+    class Reached(Exception):
+        pass
+
+    def reached(*args, **kwargs):
+        raise Reached  # only once every output check has passed
+
+    monkeypatch.setattr(protocols, "run_experiment", reached)
+    r = CliRunner().invoke(cli, ["experiment", "all", "--quiet", "--out", str(tmp_path / "x")])
+    assert isinstance(r.exception, Reached), r.output

@@ -58,7 +58,7 @@ def experiment(name, trials, workers, scheduler, seed, quick, out, quiet, no_pro
     check_folder_outputs("--out", out, [], overwrite=overwrite)
     for each in (ALL if name == "all" else (name,)):
         check_folder_outputs("--out", os.path.join(out, each), None, overwrite=overwrite)
-    if name == "all":
+    if name == "all" and os.path.isdir(out):  # (a folder still to be made holds no report)
         check_outputs({"--out": os.path.join(out, "report.html")}, overwrite=overwrite)
     failed: list[str] = []
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
