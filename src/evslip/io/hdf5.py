@@ -9,10 +9,16 @@ evslip HDF5 layout (version 1)::
     /events/time_index     int64   time_index[k] = index of the first event with
                                    t >= t_origin_us + k * step_us, for k = 0..K,
                                    K = (t_last - t_origin_us) // step_us
-                           attrs: t_origin_us (first t floored to step_us), step_us
+                           attrs: t_origin_us (first t floored to the writer's
+                           index_step_us, 1 ms by default), step_us
 
 The time index makes :func:`read_time_slice` read only the chunks it needs (two index
-entries plus at most one index step of ``t`` to search). Other layouts read (never written):
+entries plus at most one index step of ``t`` to search). The writer keeps it at most
+``MAX_INDEX_ENTRIES = 2**18`` entries long: a recording whose span would need more (two events
+3 days apart: 2.6e8 entries of 1 ms, 2 GB) gets the finest coarser step that fits, a
+power-of-two multiple of ``index_step_us``. The index (and the memory to write it) is then at
+most 2 MiB, never following the time the events span, and the same for any chunking. Other
+layouts read (never written):
 four 1-D datasets ``t, x, y, p`` (aliases ``ts``/``timestamp``, ``pol``/``polarity``) in
 ``/events``, at the root or in ``/CD/events``, with DSEC's ``/t_offset`` added when present;
 or one compound dataset ``/events`` or ``/CD/events`` with those fields (Prophesee's
@@ -53,7 +59,11 @@ LAYOUT_VERSION = 1
 DEFAULT_CHUNK_EVENTS = 1 << 16
 #: Step of the time index (1 ms, as DSEC's ms_to_idx).
 DEFAULT_INDEX_STEP_US = 1000
-_MAX_INDEX_ENTRIES = 1 << 28
+#: Most entries of the time index (2 MiB; 1 ms steps for 4.4 min): a longer span doubles the
+#: step until it fits (16 ms for an hour), so the index is the same however the events are
+#: chunked, and its size and the memory to write it never follow the span.
+MAX_INDEX_ENTRIES = 1 << 18
+_INDEX_BLOCK = 1 << 16  # index entries computed and written at once
 _H5_ERRORS = (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError)
 
 
@@ -465,7 +475,8 @@ class Hdf5Writer:
     chunk_events:
         Events per HDF5 chunk.
     index_step_us:
-        Step of the time index.
+        Step of the time index (made coarser, by powers of two, when the recording's span
+        would need more than :data:`MAX_INDEX_ENTRIES` entries).
     """
 
     def __init__(self, path: str | os.PathLike[str], geometry: SensorGeometry, *,
@@ -519,24 +530,50 @@ class Hdf5Writer:
         if (self._last_t is not None and int(t[0]) < self._last_t) or (m > 1 and (np.diff(t) < 0).any()):
             raise ConfigError(f"cannot append unsorted events to {self.path} (after event {self.n})")
         if self._origin is None:
-            self._origin = (int(t[0]) // self.step) * self.step
+            t0 = int(t[0])
+            origin = t0 - t0 % self.step  # floored
+            self._origin = origin if origin >= INT64_MIN else t0
             self._index.attrs["t_origin_us"] = self._origin
         for r, ds in self._ds.items():
             ds.resize((self.n + m,))
             ds[self.n:] = chunk[r]
-        k_max = (int(t[-1]) - self._origin) // self.step
-        if k_max >= self._next_k:
-            if k_max + 1 > _MAX_INDEX_ENTRIES:
-                raise ConfigError(f"the time index would need {k_max + 1} entries at "
-                                  f"index_step_us={self.step}; use a larger index_step_us")
-            ks = np.arange(self._next_k, k_max + 1, dtype=np.int64)
-            idx = self.n + np.searchsorted(t, self._origin + ks * self.step, side="left")
+        self._extend_index(t)
+        self.n += m
+        self._last_t = int(t[-1])
+
+    def _extend_index(self, t: np.ndarray) -> None:
+        """Index entries up to the chunk's last event: at most ``MAX_INDEX_ENTRIES`` (the
+        finest power-of-two multiple of the step that fits; the same for any chunking)."""
+        span = int(t[-1]) - self._origin
+        if span // self.step + 1 > MAX_INDEX_ENTRIES:
+            r = 2
+            while span // (self.step * r) + 1 > MAX_INDEX_ENTRIES:
+                r *= 2
+            self._coarsen(r)
+        k_max = span // self.step
+        for k0 in range(self._next_k, k_max + 1, _INDEX_BLOCK):
+            ks = np.arange(k0, min(k0 + _INDEX_BLOCK, k_max + 1), dtype=np.int64)
+            # (the grid lies within int64: origin <= grid <= t[-1]; int64 products wrap back)
+            grid = np.int64(self._origin) + ks * np.int64(self.step)
+            idx = self.n + np.searchsorted(t, grid, side="left")
             old = self._index.shape[0]
             self._index.resize((old + ks.shape[0],))
             self._index[old:] = idx
-            self._next_k = k_max + 1
-        self.n += m
-        self._last_t = int(t[-1])
+        self._next_k = max(self._next_k, k_max + 1)
+
+    def _coarsen(self, r: int) -> None:
+        """Multiply the index step by ``r``: entry ``k`` of the coarse index is entry ``k * r``
+        of the fine one (same origin), rewritten in place, block by block."""
+        ds = self._index
+        n_old = self._next_k
+        n_new = (n_old - 1) // r + 1 if n_old else 0
+        for a in range(0, n_new, _INDEX_BLOCK):
+            b = min(n_new, a + _INDEX_BLOCK)
+            ds[a:b] = ds[a * r:(b - 1) * r + 1:r]  # (reads lie at or after b: r >= 2)
+        ds.resize((n_new,))
+        self.step *= r
+        ds.attrs["step_us"] = self.step
+        self._next_k = n_new
 
     def close(self) -> None:
         """Finish the file and move it to its name."""
