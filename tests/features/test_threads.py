@@ -1,5 +1,10 @@
 """e-Harris on two threads: the same labels and scores as one thread, whatever happens to the
-worker (parking, resets, copies, a fork, a bad chunk, a chunk larger than its buffer)."""
+worker (parking, resets, copies, a fork, a bad chunk, a chunk larger than its buffer).
+
+Nothing here assumes how the threads are scheduled (the machine may be loaded): a test that
+must see the worker in some state (spinning, parked, done with a chunk, ended) waits for that
+state explicitly, up to ``WAIT_S``, then asserts the results.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ import multiprocessing
 import pickle
 import threading
 import time
+import types
 
 import numpy as np
 import pytest
@@ -30,11 +36,23 @@ from evslip.features._kernels import (
     SHARE_MAX,
     SHARE_MIN,
 )
-from evslip.features._sync import atomic_load, atomic_store, cpu_relax
+from evslip.features._sync import atomic_cas, atomic_load, atomic_store, cpu_relax
+from evslip.features.threads import SOLO_EVENTS
 
 from .helpers import load_sequence, random_stream
 
 GEOMETRY = SensorGeometry(40, 30)
+#: How long a test waits for a state of the worker thread (it may first have to load or compile
+#: its kernel, and on a loaded machine wait for a core) before it fails.
+WAIT_S = 120.0
+
+
+def wait_for(condition, what: str, timeout_s: float = WAIT_S) -> None:
+    """Poll ``condition()`` until it holds; fail after ``timeout_s`` with ``what``."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} (waited {timeout_s:g} s)"
+        time.sleep(0.0002)
 
 
 def chunks_of(events, rng, max_size=300):
@@ -60,12 +78,32 @@ def spinning(det):
     """``det`` with its worker thread started and spinning (its kernel may first compile):
     chunks of 32+ events are then shared, not labelled by the caller alone."""
     det.start()
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + WAIT_S
     while det._worker.ctrl[CTRL_AWAKE] != 1:
         assert time.monotonic() < deadline, "the worker did not start"
         det._worker._wake[0].set()  # (it may have spun and parked since)
         time.sleep(0.0002)
     return det
+
+
+def shared_run(make, chunks, one):
+    """Label ``chunks`` with a fresh detector ``make()``, its worker spinning before each chunk,
+    and check the labels and scores against ``one``; again, with a fresh detector, until the
+    worker has labelled the tail of at least one chunk (a worker without a core does not: the
+    caller takes its chunks back), so that the shared path is the one tested. Returns the
+    detector."""
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        det = make()
+        parts = []
+        for c in chunks:
+            parts.append(spinning(det).process(c))
+        assert_identical((np.concatenate([p[0] for p in parts]),
+                          np.concatenate([p[1] for p in parts])), one)
+        if det._worker.ctrl[CTRL_DONE] >= 1:  # (the number of the last chunk it labelled)
+            return det
+        det.close()
+        assert time.monotonic() < deadline, "the worker never labelled a chunk"
 
 
 @pytest.fixture
@@ -76,15 +114,15 @@ def stream():
 @pytest.mark.parametrize("preset", ["paper", "rpg"])
 def test_two_threads_label_as_one(stream, preset):
     one = HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY).process(stream)
-    det = spinning(HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY, threads=2))
-    two = run_chunks(det, chunks_of(stream, np.random.default_rng(1)))
-    assert_identical(two, one)
     assert (~np.isnan(one[1])).sum() > 5000 and (one[0] == 2).any()
     assert (one[0] == 1).any() == (preset == "paper")  # rpg has no edge class
+    # the same labels and scores, with chunks shared with the worker (it labelled some)
+    det = shared_run(lambda: HarrisDetector(HARRIS_PRESETS[preset], GEOMETRY, threads=2),
+                     chunks_of(stream, np.random.default_rng(1)), one)
     # both copies took every event; the split moved, within its bounds
     np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
     np.testing.assert_array_equal(det.state["counter"], det.state["counter_1"])
-    assert det._worker.ctrl[CTRL_POSTED] >= 1  # chunks were shared with the worker
+    assert det._worker.ctrl[CTRL_POSTED] >= det._worker.ctrl[CTRL_DONE] >= 1
     assert SHARE_MIN <= det._worker.ctrl[CTRL_SHARE] <= SHARE_MAX
     det.close()
 
@@ -102,15 +140,27 @@ def test_real_sequence_in_window_chunks(shared_data):
 def test_parked_worker_is_woken(stream):
     one = HarrisDetector(geometry=GEOMETRY).process(stream)
     det = HarrisDetector(geometry=GEOMETRY, threads=2, spin_us=1.0)
-    parked = 0
-    parts = []
-    for c in chunks_of(stream, np.random.default_rng(2), 2000):
-        time.sleep(0.002)  # far longer than spin_us: the worker parks between chunks
-        parked += det._worker is not None and det._worker.ctrl[CTRL_AWAKE] == 0
+    chunks = chunks_of(stream, np.random.default_rng(2), 2000)
+    parts, parked, entries = [], 0, 0
+    for c in chunks:
+        w = det._worker
+        if entries:
+            # the chunk before woke it (or started it): wait until it has entered its loop
+            # once more and parked again (it spins ~1 us), then this chunk finds it parked
+            wait_for(lambda w=w, k=entries: w.ctrl[CTRL_ENTERED] == k and w.ctrl[CTRL_AWAKE] == 0,
+                     f"the worker was not woken for chunk {len(parts)}, or did not park")
+            parked += 1
         parts.append(det.process(c))
-    assert parked >= 5
+        entries += len(c) >= SOLO_EVENTS  # (a smaller chunk wakes nothing)
+    w = det._worker
+    wait_for(lambda: w.ctrl[CTRL_ENTERED] == entries and w.ctrl[CTRL_AWAKE] == 0,
+             "the worker was not woken after the last chunk, or did not park")
+    first = next(i for i, c in enumerate(chunks) if len(c) >= SOLO_EVENTS)  # (starts it)
+    assert parked >= 5 and parked == len(chunks) - first - 1  # every chunk after that one
+    assert w.ctrl[CTRL_POSTED] == 0  # every chunk found it parked: labelled alone
     assert_identical((np.concatenate([p[0] for p in parts]),
                       np.concatenate([p[1] for p in parts])), one)
+    np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
     det.close()
 
 
@@ -156,6 +206,12 @@ def _post(ctrl, buf, events, split):
     return posted
 
 
+@njit
+def _take_back(ctrl, posted):
+    # what harris_two does with a chunk the worker has not claimed
+    return atomic_cas(ctrl, CTRL_CLAIM, posted, 0)
+
+
 def test_the_worker_claims_and_labels_a_posted_chunk(stream):
     ref = HarrisDetector(geometry=GEOMETRY)
     ref.process(stream[:5])
@@ -165,16 +221,24 @@ def test_the_worker_claims_and_labels_a_posted_chunk(stream):
     det.process(stream[:5])  # (alone: too small)
     w = det._worker
     _post(np.zeros(8, dtype=np.int64), w.buf.copy(), chunk[:1], 0)  # (compiled first)
-    spinning(det)  # (a parked worker would skip it: the caller takes back what it posted then)
-    posted = _post(w.ctrl, w.buf, chunk, 1000)
-    deadline = time.monotonic() + 30
-    while w.ctrl[CTRL_DONE] != posted:  # whenever the worker gets a core
-        assert time.monotonic() < deadline, "the worker did not label the chunk"
-        time.sleep(0.001)
+    _take_back(np.zeros(8, dtype=np.int64), 1)
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        spinning(det)
+        posted = _post(w.ctrl, w.buf, chunk, 1000)
+        # whenever it gets a core the worker claims it, unless it parked first (its spin may
+        # end before it sees the chunk; a woken worker skips what was posted before): then the
+        # chunk is taken back untouched, as the caller does, and posted again
+        wait_for(lambda k=posted: w.ctrl[CTRL_CLAIM] != k or w.ctrl[CTRL_AWAKE] != 1,
+                 "the spinning worker did not claim the chunk")
+        if w.ctrl[CTRL_CLAIM] == -posted or not _take_back(w.ctrl, posted):
+            break  # claimed
+        assert time.monotonic() < deadline, "the worker never claimed a posted chunk"
+    wait_for(lambda: w.ctrl[CTRL_DONE] == posted, "the worker did not label its chunk")
     assert w.ctrl[CTRL_CLAIM] == -posted
     np.testing.assert_array_equal(w.out_labels[1000:3000], labels[1000:])
     np.testing.assert_array_equal(w.out_scores[1000:3000], scores[1000:])
-    for k in ("arrival", "counter"):  # its copy took the whole chunk
+    for k in ("arrival", "counter"):  # its copy took the whole chunk, once
         np.testing.assert_array_equal(det.state[f"{k}_1"], ref.state[k])
     det.close()
 
@@ -234,14 +298,15 @@ def test_close_and_garbage_collection_stop_the_thread(stream):
     worker = det._worker
     thread = worker._thread[0]
     assert thread.is_alive() and worker.running
-    det.close()
-    assert not thread.is_alive() and det._worker is None
+    det.close()  # (it waits up to 1 s; the thread may need longer to get a core and end)
+    thread.join(WAIT_S)
+    assert not thread.is_alive() and det._worker is None and worker.ctrl[CTRL_AWAKE] == 0
     det.process(stream[:100])  # a later chunk starts a new worker
     thread = det._worker._thread[0]
     assert thread.is_alive()
     del det, worker
     gc.collect()
-    thread.join(2.0)
+    thread.join(WAIT_S)
     assert not thread.is_alive()
 
 
@@ -259,19 +324,32 @@ def test_forked_child_gets_its_own_worker(stream):
     queue = ctx.Queue()
     child = ctx.Process(target=_label_in_child, args=(det, stream[10_000:], queue))
     child.start()
-    labels, scores = queue.get(timeout=60)
-    child.join(30)
+    labels, scores = queue.get(timeout=WAIT_S)
+    child.join(WAIT_S)
     assert child.exitcode == 0
     assert_identical((labels, scores), tuple(a[10_000:] for a in one))
     assert_identical(det.process(stream[10_000:]), tuple(a[10_000:] for a in one))
     det.close()
 
 
-def test_start_returns_once_the_worker_runs_even_with_a_tiny_spin():
+def test_start_returns_once_the_worker_runs_even_with_a_tiny_spin(monkeypatch):
+    # the worker parks ~1 us after it enters: start() must wait for its entry, not for AWAKE
+    # (which it would hardly ever see, so it would wait its whole 120 s). Seen without a clock:
+    # start() polls (sleeps) while the worker has not entered, and stops polling once it has
+    # (one more poll may race with the entry)
     det = HarrisDetector(threads=2, spin_us=1.0)
-    t0 = time.monotonic()
-    det.start()  # (the worker parks ~1 us after it enters: start() must not wait for AWAKE)
-    assert time.monotonic() - t0 < 20 and det._worker.ctrl[CTRL_ENTERED] >= 1
+    polls_after_entry = []
+
+    def sleep(seconds):
+        if det._worker.ctrl[CTRL_ENTERED] >= 1:
+            polls_after_entry.append(seconds)
+            assert len(polls_after_entry) <= 1, "start() polls on after the worker entered"
+        time.sleep(seconds)
+
+    monkeypatch.setattr(threads_mod, "time", types.SimpleNamespace(
+        sleep=sleep, monotonic=time.monotonic, perf_counter_ns=time.perf_counter_ns))
+    det.start()
+    assert det._worker.ctrl[CTRL_ENTERED] >= 1  # it returned because the worker entered
     det.close()
 
 
@@ -282,20 +360,62 @@ def test_closed_from_another_thread_mid_stream(stream):
     det = HarrisDetector(geometry=GEOMETRY, threads=2, spin_us=1.0)
     det.start()
     parts = [det.process(stream[:2000])]
-    threading.Thread(target=det._worker.close).start()
-    for a in range(2000, len(stream), 2000):
+    worker = det._worker
+    thread = worker._thread[0]
+    closer = threading.Thread(target=worker.close)
+    closer.start()
+    for a in range(2000, 10_000, 2000):  # while it closes (wherever the close falls)
         parts.append(det.process(stream[a:a + 2000]))
+    closer.join(WAIT_S)
+    thread.join(WAIT_S)  # (close waits up to 1 s for it)
+    assert not closer.is_alive() and not thread.is_alive()
+    assert not worker.running and worker.ctrl[CTRL_AWAKE] == 0
+    posted = worker.ctrl[CTRL_POSTED]
+    for a in range(10_000, len(stream), 2000):  # closed: alone, and no new thread
+        parts.append(det.process(stream[a:a + 2000]))
+    assert det._worker is worker and not worker.running and worker._thread[0] is thread
+    assert worker.ctrl[CTRL_POSTED] == posted
     assert_identical((np.concatenate([p[0] for p in parts]),
                       np.concatenate([p[1] for p in parts])), one)
-    assert not det._worker.running and det._worker.ctrl[CTRL_AWAKE] == 0
     np.testing.assert_array_equal(det.state["arrival"], det.state["arrival_1"])
+
+
+def test_a_chunk_the_worker_finished_just_before_it_ended_is_not_lost(monkeypatch):
+    # the caller's spins ran out while the worker (without a core) still labelled its share;
+    # it then finished, saw a close and ended before the caller looked at the thread: the
+    # chunk is done, its labels are taken, nothing is lost (an interleaving, played here)
+    det = HarrisDetector(geometry=GEOMETRY, threads=2)
+    det.process(random_stream(np.random.default_rng(3), 5, 40, 30))  # (the worker, no thread)
+    w = det._worker
+    assert not w.running
+    n, split = 100, 40
+    w.ctrl[CTRL_POSTED], w.ctrl[CTRL_DONE], w.ctrl[CTRL_SPLIT], w.ctrl[CTRL_SIZE] = 3, 2, split, n
+    w.out_labels[split:n], w.out_scores[split:n] = 2, 1.5
+    spin = threads_mod.harris_wait
+
+    def spins_run_out_just_before_done(ctrl, labels, scores, out_labels, out_scores, spins):
+        if spins:
+            ctrl[CTRL_DONE] = ctrl[CTRL_POSTED]  # (the worker's store, just too late)
+            return False
+        return spin(ctrl, labels, scores, out_labels, out_scores, spins)
+
+    monkeypatch.setattr(threads_mod, "harris_wait", spins_run_out_just_before_done)
+    labels, scores = np.zeros(n, dtype=np.int8), np.full(n, np.nan)
+    w._wait_late(labels, scores)
+    assert (labels[split:] == 2).all() and (scores[split:] == 1.5).all()
+    assert (labels[:split] == 0).all() and np.isnan(scores[:split]).all()
+    monkeypatch.setattr(threads_mod, "harris_wait", spin)
+    w.ctrl[CTRL_POSTED] = 4  # a chunk it never finished: that is an error
+    with pytest.raises(RuntimeError, match="ended in the middle of a chunk"):
+        w._wait_late(labels, scores)
+    det.close()
 
 
 def test_reset_stops_the_old_worker(stream):
     det = spinning(HarrisDetector(geometry=GEOMETRY, threads=2))
     thread = det._worker._thread[0]
     det.reset()
-    thread.join(2.0)
+    thread.join(WAIT_S)  # (reset waits up to 1 s for it)
     assert not thread.is_alive() and det._worker is None
 
 
@@ -345,7 +465,8 @@ def test_atomics_hand_over_between_threads():
     other = threading.Thread(target=_ping_pong, args=(ctrl, 1, 20_000))
     other.start()
     _ping_pong(ctrl, 0, 20_000)
-    other.join(30)
+    other.join(WAIT_S)  # (its last turn)
+    assert not other.is_alive()
     assert ctrl[1] == 40_000 and ctrl[0] == 0
 
 

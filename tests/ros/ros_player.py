@@ -5,7 +5,8 @@ Runs under the *system* Python (Debian's rospy); imports nothing from evslip but
 definitions module, loaded by file path (it needs only genpy). Usage::
 
     /usr/bin/python3 ros_player.py MESSAGES OUT.json --msgdefs PATH --last-window-us T
-        --grasp-at-us T --monitor-at-us T [--wrench ROWS --wrench-topic TOPIC] [--timeout S]
+        --grasp-at-us T --monitor-at-us T [--silent-until-us T] [--window-us W]
+        [--wrench ROWS --wrench-topic TOPIC] [--timeout S]
 
 ``MESSAGES`` holds frames ``uint32 length, uint64 t_last_us, bytes``; they are published on
 ``/dvs/events`` at the pace of their event times. ``ROWS`` holds F/T samples ``int64 t_us,
@@ -17,8 +18,16 @@ planner would: ``/evslip/start_sampling`` before the first message (after checki
 ``/evslip/grasp`` is refused while no noise is sampled), ``/evslip/grasp`` once the frames up to
 ``--grasp-at-us`` are out, ``/evslip/start_monitoring`` once those up to ``--monitor-at-us`` are.
 The player then waits until the node has published a grip command after the slip and one
-``~window`` message per window up to the end of the data, calls ``/evslip/stop`` and writes
-every service response and everything it received to ``OUT.json``.
+``~window`` message per window up to the end of the data (and, with ``--silent-until-us``,
+one for a window starting at or after that time: silent windows closed by the node's stall
+clock), calls ``/evslip/stop`` and writes every service response (with the last event time
+published before it) and everything it received to ``OUT.json``.
+
+Nothing here depends on how fast the node, the transport or this process run (on a loaded
+machine the node may lag behind the pace): before each stage call the player waits until the
+node has caught up with what was published (it closed the window before the one holding the
+last event published), so that a call takes effect at the window boundary after that event;
+every wait is for a state, up to ``--timeout`` in all.
 """
 
 from __future__ import annotations
@@ -47,6 +56,8 @@ def main() -> int:
     ap.add_argument("--last-window-us", type=int, required=True)
     ap.add_argument("--grasp-at-us", type=int, required=True)
     ap.add_argument("--monitor-at-us", type=int, required=True)
+    ap.add_argument("--silent-until-us", type=int, default=None)
+    ap.add_argument("--window-us", type=int, default=500)
     ap.add_argument("--wrench", default=None)
     ap.add_argument("--wrench-topic", default="/ft")
     ap.add_argument("--timeout", type=float, default=40.0)
@@ -92,19 +103,37 @@ def main() -> int:
             samples = list(struct.iter_unpack("<q6d", fh.read()))
 
     rospy.init_node("evslip_player", disable_signals=True)
-    lock = threading.Lock()
+    changed = threading.Condition()
     windows, forces, slips = [], [], []
+    newest = [None]  # the newest window start received
 
     def on_window(msg):
-        with lock:
+        with changed:
             windows.append([msg.start_us, int(msg.slip), msg.stage, msg.raw, msg.edge,
                             msg.corner, msg.force_pct])
+            newest[0] = msg.start_us if newest[0] is None else max(newest[0], msg.start_us)
+            changed.notify_all()
+
+    def appender(values):
+        def on_message(msg):
+            with changed:
+                values.append(msg.data)
+                changed.notify_all()
+        return on_message
+
+    def wait_until(condition):
+        """Wait until ``condition()`` holds (checked under the lock); False at the deadline."""
+        with changed:
+            while not condition():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                changed.wait(min(left, 0.5))
+            return True
 
     subs = [rospy.Subscriber("/evslip/window", slip_window, on_window, queue_size=None),
-            rospy.Subscriber("/evslip/grip_force", Float64,
-                             lambda m: forces.append(m.data), queue_size=None),
-            rospy.Subscriber("/evslip/slip", Bool, lambda m: slips.append(m.data),
-                             queue_size=None)]
+            rospy.Subscriber("/evslip/grip_force", Float64, appender(forces), queue_size=None),
+            rospy.Subscriber("/evslip/slip", Bool, appender(slips), queue_size=None)]
     pub = rospy.Publisher("/dvs/events", RawEventArray, queue_size=10_000)
     pubs = [pub]
     if samples:
@@ -117,9 +146,12 @@ def main() -> int:
         rospy.wait_for_service("/evslip/" + name, timeout=max(1.0, deadline - time.monotonic()))
     proxies = {name: rospy.ServiceProxy("/evslip/" + name, trigger) for name in services}
     calls = []
+    published = [None]  # the last event time of the newest frame published
+    called_after = []  # for each call, ``published`` when it was made
 
     def call(name):
         """Call a Trigger service; record (name, success, message), never raise."""
+        called_after.append(published[0])
         try:
             response = proxies[name]()
             calls.append([name, bool(response.success), response.message])
@@ -127,13 +159,21 @@ def main() -> int:
             calls.append([name, False, f"{type(exc).__name__}: {exc}"])
         return calls[-1]
 
+    def caught_up():
+        # the node has closed the window before the one holding the last event published:
+        # the only window start in (t - 2 w, t - w] (it needs an event at or after its end,
+        # and none after t is out), so the node has seen an event of the last window
+        t = published[0]
+        return t is None or (newest[0] is not None and newest[0] > t - 2 * args.window_us)
+
+    # every connection, both ways, before the first message (a latched topic connected late
+    # would give only its last value)
     while (any(p.get_num_connections() == 0 for p in pubs)
-           or subs[0].get_num_connections() == 0):
+           or any(s.get_num_connections() == 0 for s in subs)):
         if time.monotonic() > deadline:
             print("player: the node never connected", file=sys.stderr)
             return 3
         time.sleep(0.05)
-    time.sleep(0.3)  # let every connection settle before the first message
 
     call("grasp")  # refused: the node has seen no event, no noise sampled
     call("start_sampling")
@@ -168,24 +208,26 @@ def main() -> int:
         publish_wrench(t_last)
         pace(t_last)
         pub.publish(RawEventArray(buff))
+        published[0] = t_last
         while pending and t_last >= pending[0][0]:
+            if not wait_until(caught_up):  # (called anyway: the test reports the outcome)
+                print(f"player: the node did not catch up with t = {t_last} us within "
+                      f"--timeout", file=sys.stderr)
             call(pending.pop(0)[1])
     publish_wrench(None)  # the samples after the last event
 
     def complete():
-        with lock:
-            seen = any(w[0] >= args.last_window_us for w in windows)
-        return seen and len(forces) >= 2
+        seen = newest[0] is not None and newest[0] >= args.last_window_us
+        silent = (args.silent_until_us is None
+                  or (newest[0] is not None and newest[0] >= args.silent_until_us))
+        return seen and silent and len(forces) >= 2 and len(slips) >= 2
 
-    while not complete() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    done = complete()
+    done = wait_until(complete)
     _, ok, message = call("stop")
     stop = {"success": ok, "message": message}
-    time.sleep(0.2)
-    with lock:
+    with changed:
         result = {"windows": windows, "forces": forces, "slips": slips, "stop": stop,
-                  "calls": calls,
+                  "calls": calls, "called_after_us": called_after,
                   "complete": done, "published": len(frames), "wrench_sent": sent_wrench}
     with open(args.out, "w") as fh:
         json.dump(result, fh)

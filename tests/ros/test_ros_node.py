@@ -14,6 +14,14 @@ and hold the simulator's ground-truth slip onset or follow it by at most 30 ms; 
 must hold every F/T sample sent. Every process started here is stopped by its PID in
 ``finally``. Skipped, with the reason, when ROS 1 (with ``geometry_msgs``) or the simulator
 (``mujoco``) is not installed.
+
+Nothing is assumed about speed (the machine may be loaded; the node may lag behind the
+player's real-time pace): the player calls a stage once the node has caught up with what was
+published, so each call takes effect at the window boundary after the last event published;
+the node's stall clock is set far above any scheduling delay, so that it never fires while
+data flows (it would close windows early and drop the events after them); every wait is for a
+state, with a generous timeout; the assertions are on results (windows, episodes, commands,
+the F/T samples), against the in-process pipeline on the same events.
 """
 
 from __future__ import annotations
@@ -80,7 +88,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _stop(proc: subprocess.Popen | None, timeout: float = 10.0) -> None:
+def _stop(proc: subprocess.Popen | None, timeout: float = 60.0) -> None:
     """SIGINT (clean ROS shutdown), then SIGKILL; by PID (and the group we created for it)."""
     if proc is None or proc.poll() is not None:
         return
@@ -106,6 +114,14 @@ SCENARIO = {"name": "lift-slip", "seed": 3, "sampling_s": 0.25, "duration_s": 0.
 #: corners come ~20 ms after the marker starts to move, so that is the slack allowed after
 #: the ground-truth onset.
 ONSET_SLACK_US = 30_000
+#: The node's ``~stall_timeout_s``: silence after which its stall clock advances time. Far
+#: above any gap between two messages while data flows (a descheduled player or node, the
+#: player waiting for the node to catch up before a stage call), so that it only fires after
+#: the data; then it closes the silent windows (``STALL_TIMEOUT_S`` worth at once).
+STALL_TIMEOUT_S = 2.0
+#: Generous bounds for processes on a loaded machine (failures, not expectations).
+START_TIMEOUT_S = 120.0
+PLAYER_TIMEOUT_S = 180.0
 
 
 @pytest.fixture(scope="module")
@@ -145,6 +161,8 @@ TASK = TaskScript(name="external", sampling_us=None, grasp_us=None, min_force_pc
 #: this much later (event time), well before the lift.
 MONITOR_AFTER_GRASP_US = 30_000
 _EFFECTIVE = re.compile(r"^(\w+) from t = (\d+) us$")
+#: Silent windows (after the last event's) the player waits for before ``~stop``.
+SILENT_WINDOWS = 100
 #: Where the player publishes the F/T samples (the node's ``~wrench_topic``).
 WRENCH_TOPIC = "/ft"
 #: One F/T sample as the player reads it: ``<q6d`` (time in us, forces in N, torques in N m).
@@ -189,6 +207,8 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
     t0, t_end = int(ev["t"][0]), int(ev["t"][-1])
     # the last window the in-process pipeline closes (the one before the last event's; checked)
     last_window = t0 + (t_end - t0) // 500 * 500 - 500
+    # the player waits for the node's stall clock to close silent windows up to this one
+    silent_until = t0 + ((t_end - t0) // 500 + SILENT_WINDOWS) * 500
 
     frames = tmp_path / "events.bin"
     with open(frames, "wb") as fh:
@@ -218,20 +238,21 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 start_new_session=True)
         master = xmlrpc.client.ServerProxy(f"http://127.0.0.1:{port}")
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + START_TIMEOUT_S
         while True:
             try:
                 master.getPid("/evslip_test")
                 break
             except OSError:
                 if time.monotonic() > deadline or core.poll() is not None:
-                    pytest.fail("roscore did not come up within 20 s")
+                    pytest.fail(f"roscore did not come up within {START_TIMEOUT_S:g} s")
                 time.sleep(0.2)
         node = subprocess.Popen(
             [sys.executable, "-m", "evslip.ros.node", "__name:=evslip", "_task:=external",
              f"_min_force_pct:={TASK.min_force_pct}", f"_max_force_pct:={TASK.max_force_pct}",
              f"_width:={ea.geometry.width}", f"_height:={ea.geometry.height}",
              f"_log:={log_path}", f"_wrench_topic:={WRENCH_TOPIC}",
+             f"_stall_timeout_s:={STALL_TIMEOUT_S}",
              f"_feature_threads:={threads}"],  # 2: e-Harris on a worker thread as well
             env=env, cwd=REPO, stdout=node_out, stderr=subprocess.STDOUT,
             start_new_session=True)
@@ -240,14 +261,20 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
              "--msgdefs", str(MSGDEFS), "--last-window-us", str(last_window),
              "--grasp-at-us", str(sampling_end_us),
              "--monitor-at-us", str(sampling_end_us + MONITOR_AFTER_GRASP_US),
+             "--silent-until-us", str(silent_until), "--window-us", "500",
              "--wrench", str(wrench_rows), "--wrench-topic", WRENCH_TOPIC,
-             "--timeout", "40"],
+             "--timeout", str(PLAYER_TIMEOUT_S)],
             env=env, cwd=tmp_path, stdout=player_out, stderr=subprocess.STDOUT,
             start_new_session=True)
-        try:
-            player.wait(timeout=50)
-        except subprocess.TimeoutExpired:
-            pytest.fail("the player did not finish within 50 s\n" + _outputs(tmp_path))
+        deadline = time.monotonic() + PLAYER_TIMEOUT_S + 30
+        while player.poll() is None:  # (a node that died fails the test at once)
+            if node.poll() is not None:
+                pytest.fail(f"the node exited ({node.returncode}) while the player ran\n"
+                            + _outputs(tmp_path))
+            if time.monotonic() > deadline:
+                pytest.fail(f"the player did not finish within {PLAYER_TIMEOUT_S + 30:g} s\n"
+                            + _outputs(tmp_path))
+            time.sleep(0.2)
         assert player.returncode == 0, _outputs(tmp_path)
         _stop(node)
         assert node.returncode == 0, _outputs(tmp_path)
@@ -269,9 +296,13 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
     effective = [_EFFECTIVE.match(c[2]) for c in calls[2:4]]
     assert all(c[1] for c in calls[2:4]) and all(effective), calls
     t_grasp, t_monitor = (int(m.group(2)) for m in effective)
-    # each takes effect at the next window boundary after what the node had seen when called
-    assert sampling_end_us <= t_grasp < t_monitor < lift_us, calls
-    assert (t_grasp - t0) % 500 == 0 and (t_monitor - t0) % 500 == 0
+    # each takes effect at the window boundary after the last event published before the call
+    # (the player waited until the node had caught up with it)
+    after = got["called_after_us"]
+    assert after[:2] == [None, None] and sampling_end_us <= after[2] < after[3], after
+    assert [t_grasp, t_monitor] == [t0 + ((t - t0) // 500 + 1) * 500 for t in after[2:4]], \
+        (calls, after)
+    assert sampling_end_us < t_grasp < t_monitor < lift_us, calls
 
     expected = _expected(ea, calls, tmp_path / "expected.h5")
     expected_log = read_runlog(tmp_path / "expected.h5")
@@ -306,7 +337,9 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
     assert run.episode_list()[0].start_us == onset
     # after the data the node closes silent windows by its stall clock: nothing in them
     silent = run.windows[run.windows["start_us"] > t_end]
-    assert len(silent) > 100 and silent["raw"].max() == 0
+    assert len(silent) >= SILENT_WINDOWS and silent["raw"].max() == 0
+    assert silent["start_us"][0] == last_window + 1000  # (after the last event's window)
+    assert np.all(np.diff(silent["start_us"]) == 500)
     # every F/T sample the player sent before ``~stop`` is in the log, in order: times (us) as
     # stamped, forces (N) and torques (N m) as sent
     sent = np.array([tuple(r) for r in got["wrench_sent"]], dtype=WRENCH_ROW)

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -66,25 +68,54 @@ def test_run_refuses_bad_options(recording, capsys):
     assert "sim:NAME" in capsys.readouterr().err
 
 
+#: Bounds that only catch a hang (the machine may be loaded): nothing here is timed.
+HANG_S = 120
+
+
 def test_ctrl_c_stops_and_flushes_the_log(recording, tmp_path):
+    # stderr is a terminal, so the run prints its progress line (windows done so far): Ctrl-C
+    # comes once some windows are done, whatever the start-up took; at 0.02 x real time the
+    # 0.6 s recording takes 30 s, so it is stopped in the middle
+    import pty
+
     log = tmp_path / "run.h5"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    master, slave = pty.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "evslip", "run", str(recording), "--speed", "0.1",
+        [sys.executable, "-m", "evslip", "run", str(recording), "--speed", "0.02",
          "--sampling-s", "0.3", "--grasp-s", "0", "--log", str(log)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=REPO,
-        start_new_session=True)
+        stdout=subprocess.PIPE, stderr=slave, env=env, cwd=REPO, start_new_session=True)
+    os.close(slave)
+    err = bytearray()
+    progressed = threading.Event()
+
+    def read_terminal():  # (always drained: a full terminal would block the run)
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the run has ended (EIO)
+                return
+            if not chunk:
+                return
+            err.extend(chunk)
+            if re.search(rb"Ctrl-C stops.*windows +[1-9]", bytes(err), re.S):
+                progressed.set()
+
+    reader = threading.Thread(target=read_terminal, daemon=True)
+    reader.start()
     try:
-        line = proc.stderr.readline().decode()   # printed once the loop is ready
-        assert "Ctrl-C stops" in line
-        time.sleep(0.8)
+        deadline = time.monotonic() + HANG_S
+        while not progressed.wait(0.1):
+            assert proc.poll() is None and time.monotonic() < deadline, bytes(err)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
+        out, _ = proc.communicate(timeout=HANG_S)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err.decode()
+        reader.join(HANG_S)
+        os.close(master)
+    assert proc.returncode == 130, bytes(err).decode(errors="replace")
     assert out.decode().startswith("interrupted:")
     got = read_runlog(log)
     assert got.status == "interrupted"

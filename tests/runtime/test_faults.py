@@ -26,6 +26,19 @@ TASK = TaskScript(sampling_us=300_000, grasp_us=0, min_force_pct=5.0, max_force_
                   edge_range=(0.0, 60.0), corner_range=(0.0, 10.0))
 
 
+#: How long a test waits for a live session's state (its thread may wait long for a core on a
+#: loaded machine) before it fails: nothing here assumes how fast the threads run.
+WAIT_S = 60.0
+
+
+def wait_for(condition, what: str) -> None:
+    """Poll ``condition()`` until it holds; fail after ``WAIT_S`` with ``what``."""
+    deadline = time.monotonic() + WAIT_S
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} (waited {WAIT_S:g} s)"
+        time.sleep(0.005)
+
+
 @pytest.fixture(scope="module")
 def synthetic():
     return slip_recording(seed=3)
@@ -101,18 +114,19 @@ def test_stalled_live_source_advances_by_the_wall_clock(synthetic):
     steps = []
     session = LiveSession(p, src, on_step=steps.append).start()
     src.put(ev[ev["t"] < t0 + 350_000])
-    deadline = time.monotonic() + 10
-    while p.n_windows < 699 and time.monotonic() < deadline:
-        time.sleep(0.01)
-    n_data = p.n_windows
-    time.sleep(0.25)                            # nothing arrives: a stalled driver
+    wait_for(lambda: p.n_windows >= 699, "the data did not close its windows")
+    # nothing arrives: a stalled driver; the stall clock closes windows past the data, by the
+    # wall clock, however long each step takes to come
+    wait_for(lambda: p.n_windows >= 699 + 100 and src.stalls > 0,
+             "the stall clock did not close 100 windows past the data")
     with session.lock:
-        n_stalled = p.n_windows
-    assert n_stalled - n_data >= 100            # >= 50 ms of windows closed during 250 ms
-    assert src.stalls > 0
-    assert p.n_slip_windows == 0 and p.episodes == []
+        assert p.n_slip_windows == 0 and p.episodes == []
     summary = session.stop()
     assert summary["slip_windows"] == 0 and session.status == "complete"
+    starts = np.concatenate([s.counts.start_us for s in steps])
+    raw = np.concatenate([s.counts.raw for s in steps])
+    past = starts >= t0 + 350_000
+    assert past.sum() >= 100 and raw[past].max() == 0  # empty
 
 
 def test_stalled_camera_next_to_a_live_ft_stream_still_advances(synthetic):
@@ -122,25 +136,37 @@ def test_stalled_camera_next_to_a_live_ft_stream_still_advances(synthetic):
     t0 = int(ev["t"][0])
     src = QueueSource(DAVIS240C, stall_timeout_s=0.02)
     src.put(ev[:100])
+    t_last = int(ev["t"][99])
     packets = []
     wrench = np.zeros(1, dtype=WRENCH_DTYPE)
+    enough = threading.Event()  # the state the test waits for (set by the iterating side)
+    fed = []
 
     def feed_ft():
-        for k in range(40):
+        # 40 rows at least, then on until the windows advanced enough (however the threads
+        # are scheduled), up to WAIT_S
+        deadline = time.monotonic() + WAIT_S
+        k = 0
+        while (k < 40 or not enough.is_set()) and time.monotonic() < deadline:
             wrench["t"] = t0 + k * 5000
             src.put(QueueSource.NO_EVENTS, wrench.copy())
+            k += 1
             time.sleep(0.005)
+        fed.append(k)
         src.close()
 
-    producer = threading.Thread(target=feed_ft)
+    producer = threading.Thread(target=feed_ft, daemon=True)
     producer.start()
     for packet in src:
         packets.append(packet)
-    producer.join()
+        if src.stalls >= 4 and packet.until_us is not None and packet.until_us - t_last >= 80_000:
+            enough.set()
+    producer.join(WAIT_S)
+    assert not producer.is_alive() and enough.is_set(), "the stalled camera's windows stopped"
     advances = [pk.until_us for pk in packets if pk.until_us is not None]
     assert src.stalls >= 4 and len(advances) == src.stalls
-    assert advances == sorted(advances) and advances[-1] - int(ev["t"][99]) >= 80_000
-    assert sum(pk.wrench is not None and len(pk.wrench) for pk in packets) == 40
+    assert advances == sorted(advances) and advances[-1] - t_last >= 80_000
+    assert sum(pk.wrench is not None and len(pk.wrench) for pk in packets) == fed[0] >= 40
 
 
 def test_backwards_timestamps_are_dropped_and_reported(synthetic, reference):
@@ -360,9 +386,8 @@ def test_a_live_session_reports_a_transition_applied_by_a_call_closing_no_window
     t0 = int(ev["t"][0])
     session.trigger("SAMPLING")
     src.put(ev[ev["t"] < t0 + 4_900])
-    deadline = time.time() + 5
-    while p.n_events < int(np.sum(ev["t"] < t0 + 4_900)) and time.time() < deadline:
-        time.sleep(0.01)
+    wait_for(lambda: p.n_events == int(np.sum(ev["t"] < t0 + 4_900)),
+             "the live session did not take the events")
     with session.lock:
         seen.append(p.advance_to(t0 + 5_000))
     session.trigger("GRASPING")

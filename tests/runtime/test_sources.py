@@ -84,8 +84,8 @@ def test_a_full_bounded_queue_never_blocks_close():
     producer.start()  # blocked on the full queue
     closer = threading.Thread(target=src.close, daemon=True)
     closer.start()
-    closer.join(2.0)
-    producer.join(2.0)
+    closer.join(60.0)  # (bounds that only catch a hang: the threads may wait for a core)
+    producer.join(60.0)
     assert not closer.is_alive() and not producer.is_alive()
     got = list(src)  # the queued packet, then the end (no end marker fitted)
     assert [len(p.events) for p in got] == [10]

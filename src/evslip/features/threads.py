@@ -205,6 +205,11 @@ class HarrisWorker:
                                _WAIT_SPINS):
                     break
                 if not self.running:
+                    # it may have finished the chunk after the spins ran out and then ended
+                    # (closed meanwhile): look once more, now that it is gone
+                    if harris_wait(self.ctrl, labels, scores, self.out_labels,
+                                   self.out_scores, 0):
+                        break
                     raise RuntimeError("the e-Harris worker thread ended in the middle of a "
                                        "chunk; the detector's state is lost (reset() it)")
             except KeyboardInterrupt as exc:
