@@ -96,7 +96,7 @@ def naive_libcaer_cmp(packets):
     x = base_y = pol = 0
     for time_base_ns, words in packets:
         high = low = 0
-        base_us = time_base_ns // 1000
+        base_us = (time_base_ns + 500) // 1000  # rounded to the nearest us, halves up
         for w in (int(v) for v in words):
             code, payload = w >> 12, w & 0xFFF
             if code == 0:
@@ -131,7 +131,7 @@ def naive_libcaer(packets):
             if ts < last_ts:
                 rollover += 1 << 31
             last_ts = ts
-            events.append((time_base_ns // 1000 + rollover + ts, (word >> 17) & 0x7FFF,
+            events.append(((time_base_ns + 500) // 1000 + rollover + ts, (word >> 17) & 0x7FFF,
                            (word >> 2) & 0x7FFF, (word >> 1) & 1))
     return events
 
@@ -182,7 +182,7 @@ def naive_dvs_cdr(raw: bytes):
         x, y = r.u16(), r.u16()
         sec, nsec = r.i32(), r.u32()
         p = r.u8()
-        events.append((sec * 1_000_000 + nsec // 1000, x, y, p))
+        events.append((sec * 1_000_000 + (nsec + 500) // 1000, x, y, p))  # rounded
     return width, height, events
 
 
@@ -196,7 +196,7 @@ def naive_dvs_ros1(raw: bytes):
     for _ in range(n):
         x, y, sec, nsec, p = struct.unpack_from("<HHIIB", raw, pos)
         pos += 13
-        events.append((sec * 1_000_000 + nsec // 1000, x, y, p))
+        events.append((sec * 1_000_000 + (nsec + 500) // 1000, x, y, p))  # rounded
     return width, height, events
 
 

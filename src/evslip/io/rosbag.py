@@ -8,7 +8,11 @@ Message types read:
     decoded straight from the serialized bytes (ROS 1: packed 13-byte events; ROS 2: the CDR
     layout with its alignment padding) by a numba kernel; ``fast=False`` uses rosbags'
     deserializer, one Python object per event (the baseline; also used to cross-check).
-    ``t = ts.sec * 10**6 + ts.nsec // 1000``.
+    ``t = ts.sec * 10**6 + (ts.nsec + 500) // 1000``: rounded to the nearest microsecond,
+    halves upward, the one rule of every reader that converts a finer time unit (text files,
+    arrays, the libcaer ``time_base``, the F/T stamps). A real DAVIS stamps integer
+    microseconds (``nsec`` a multiple of 1000), so rounding and flooring agree there; for other
+    stamps rounding gives the nearest microsecond, and the order of the events is kept.
 ``event_camera_msgs/msg/EventPacket`` (ros-event-camera)
     ``header, height, width, seq, time_base, encoding, is_bigendian, uint8[] events``; the
     packed events are decoded by :mod:`evslip.io.codecs` (``evt3``, ``libcaer_cmp``,
@@ -317,7 +321,8 @@ def decode_dvs_message(raw: bytes | memoryview, *, ros_version: int = 1
     """``(events, width, height)`` of ONE serialized ``dvs_msgs/EventArray``, viewed with numpy.
 
     For live transports (the ROS 1 node's ``rospy.AnyMsg`` buffers) where no bag is involved.
-    Times are the events' own stamps in microseconds (``sec * 10**6 + nsec // 1000``); the
+    Times are the events' own stamps in microseconds, rounded as in bags (``sec * 10**6 +
+    (nsec + 500) // 1000``); the
     events are returned as sent (the caller's pipeline applies its time-order policy).
 
     Raises
@@ -376,7 +381,8 @@ def decode_dvs_message(raw: bytes | memoryview, *, ros_version: int = 1
                     f"corrupt dvs_msgs/EventArray: event {i + k} has nanoseconds "
                     f"{int(part['nsec'][k])} and polarity byte {int(part['p'][k])} (nanoseconds "
                     "must be < 1e9, the polarity 0 or 1)")
-            events["t"][i:j] = part["sec"].astype(np.int64) * 1_000_000 + part["nsec"] // 1000
+            events["t"][i:j] = (part["sec"].astype(np.int64) * 1_000_000
+                                + (part["nsec"].astype(np.int64) + 500) // 1000)
             events["x"][i:j] = part["x"]
             events["y"][i:j] = part["y"]
             events["p"][i:j] = part["p"]
@@ -395,7 +401,7 @@ def decode_wrench_message(raw: bytes | memoryview) -> np.ndarray:
     except struct.error:
         raise EventFormatError("geometry_msgs/WrenchStamped truncated") from None
     row = np.zeros(1, dtype=WRENCH_DTYPE)
-    row[0] = (sec * 1_000_000 + nsec // 1000, *values)
+    row[0] = (sec * 1_000_000 + (nsec + 500) // 1000, *values)  # rounded, as every stamp
     return row
 
 
@@ -754,7 +760,7 @@ class BagEventStream(EventStream):
         pol = np.fromiter((int(e.polarity) for e in evs), dtype=np.int64, count=n)
         out["x"] = np.fromiter((e.x for e in evs), dtype=np.uint16, count=n)
         out["y"] = np.fromiter((e.y for e in evs), dtype=np.uint16, count=n)
-        out["t"] = sec * 1_000_000 + nsec // 1000
+        out["t"] = sec * 1_000_000 + (nsec + 500) // 1000  # rounded, as the fast path
         out["p"] = pol
         bad = np.flatnonzero((nsec >= 1_000_000_000) | (pol > 1))
         if bad.size:
@@ -893,9 +899,9 @@ def read_wrench(path: str | os.PathLike[str], topic: str | None = None) -> np.nd
                 m = (store.deserialize_ros1(raw, WRENCH_STAMPED) if bag.ros_version == 1
                      else store.deserialize_cdr(raw, WRENCH_STAMPED))
                 s = m.header.stamp
-                t_us = int(s.sec) * 1_000_000 + int(s.nanosec) // 1000
+                t_us = int(s.sec) * 1_000_000 + (int(s.nanosec) + 500) // 1000  # rounded
                 if t_us == 0:
-                    t_us = int(stamp_ns) // 1000
+                    t_us = (int(stamp_ns) + 500) // 1000
                 f, q = m.wrench.force, m.wrench.torque
                 rows.append((t_us, f.x, f.y, f.z, q.x, q.y, q.z))
             except Exception as exc:  # noqa: BLE001

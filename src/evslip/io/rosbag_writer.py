@@ -48,6 +48,29 @@ _CDR_EVENT = np.dtype({"names": ["x", "y", "sec", "nsec", "p"],
                        "offsets": [0, 2, 6, 10, 14], "itemsize": 16})
 
 
+#: Times (us) a bag can hold: ROS 1 stamps are unsigned 32-bit seconds, ROS 2 stamps signed
+#: 32-bit seconds (0 .. 2**32 s, about 136 years from 1970; -2**31 .. 2**31 s, 1901 to 2038).
+TIME_RANGE_US = {1: (0, (1 << 32) * 1_000_000 - 1),
+                 2: (-(1 << 31) * 1_000_000, (1 << 31) * 1_000_000 - 1)}
+
+
+def check_bag_time(t_us: int, ros_version: int, what: str = "t") -> None:
+    """Refuse (:class:`ConfigError`) a time a ROS ``ros_version`` bag cannot hold."""
+    lo, hi = TIME_RANGE_US[ros_version]
+    if lo <= t_us <= hi:
+        return
+    if ros_version == 1 and t_us < 0:
+        # ROS 1 times are unsigned (ROS 2 stores signed seconds)
+        raise ConfigError(f"a ROS 1 bag cannot hold negative times ({what} = {t_us} us); shift "
+                          "the events or write a ROS 2 bag, .h5, .npy or text")
+    kind = "unsigned" if ros_version == 1 else "signed"
+    ros1_fits = ros_version == 2 and 0 <= t_us <= TIME_RANGE_US[1][1]
+    raise ConfigError(f"a ROS {ros_version} bag cannot hold {what} = {t_us} us "
+                      f"({t_us / 1e6:.6f} s): its stamps are {kind} 32-bit seconds, "
+                      f"{lo // 1_000_000} to {hi // 1_000_000}.999999 s; shift the events or "
+                      f"write {'a ROS 1 bag, ' if ros1_fits else ''}.h5, .npy or text")
+
+
 def _split_time(t_us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sec = np.floor_divide(t_us, 1_000_000)
     nsec = (t_us - sec * 1_000_000) * 1000
@@ -63,18 +86,20 @@ def serialize_event_array(events: np.ndarray, geometry: SensorGeometry, *, ros_v
     convention; 0 for an empty message).
     """
     n = events.shape[0]
+    if ros_version not in TIME_RANGE_US:
+        raise ConfigError(f"ros_version must be 1 or 2, got {ros_version!r}")
     if stamp_us is None:
         stamp_us = int(events["t"][0]) if n else 0
+    # sorted events: the first and the last bound the message's times (a cast would wrap)
+    if n:
+        check_bag_time(int(events["t"][0]), ros_version)
+        check_bag_time(int(events["t"][-1]), ros_version)
+    check_bag_time(int(stamp_us), ros_version, "the header stamp")
     s_sec, s_nsec = divmod(stamp_us, 1_000_000)
     s_nsec *= 1000
     sec, nsec = _split_time(events["t"])
     fid = frame_id.encode()
     if ros_version == 1:
-        if s_sec < 0 or (n and int(events["t"][0]) < 0):
-            # ROS 1 times are unsigned (ROS 2 stores signed seconds)
-            raise ConfigError(f"a ROS 1 bag cannot hold negative times (t = "
-                              f"{min(stamp_us, int(events['t'][0]) if n else 0)} us); shift the "
-                              "events or write a ROS 2 bag, .h5, .npy or text")
         head = (np.array([seq, s_sec, s_nsec, len(fid)], "<u4").tobytes() + fid
                 + np.array([geometry.height, geometry.width, n], "<u4").tobytes())
         body = np.empty(n, dtype=_ROS1_EVENT)
@@ -107,6 +132,7 @@ def _serialize_wrench(row: np.void, ros_version: int, frame_id: str, seq: int) -
     Vector3 = store.types["geometry_msgs/msg/Vector3"]
     Wrench = store.types["geometry_msgs/msg/Wrench"]
     Stamped = store.types[WRENCH_STAMPED]
+    check_bag_time(int(row["t"]), ros_version, "the wrench time")
     sec, usec = divmod(int(row["t"]), 1_000_000)
     stamp = Time(sec=sec, nanosec=usec * 1000)
     header = Header(seq=seq, stamp=stamp, frame_id=frame_id) if ros_version == 1 else \
@@ -274,9 +300,12 @@ def _write_all(writer: Any, store: Any, slices: Iterable[tuple[np.ndarray, int]]
         wconn = (writer.add_connection(wrench_topic, WRENCH_STAMPED, typestore=store)
                  if wrench is not None else None)
         wi = 0
+        hi = TIME_RANGE_US[ros_version][1]
         for seq, (events, publish_us) in enumerate(slices):
             raw, _ = serialize_event_array(events, geometry, ros_version=ros_version,
                                            frame_id=frame_id, seq=seq)
+            if publish_us > hi:  # the period ends past the last time a bag holds: its last
+                publish_us = int(events["t"][-1])  # event's time (checked), never earlier
             stamp_ns = publish_us * 1000
             if wconn is not None:
                 while wi < wrench.shape[0] and int(wrench["t"][wi]) * 1000 <= stamp_ns:
@@ -291,5 +320,5 @@ def _write_all(writer: Any, store: Any, slices: Iterable[tuple[np.ndarray, int]]
                 wi += 1
 
 
-__all__ = ["DEFAULT_EVENTS_PER_MESSAGE", "DEFAULT_MESSAGE_PERIOD_US", "message_slices",
-           "serialize_event_array", "write_bag"]
+__all__ = ["DEFAULT_EVENTS_PER_MESSAGE", "DEFAULT_MESSAGE_PERIOD_US", "TIME_RANGE_US",
+           "check_bag_time", "message_slices", "serialize_event_array", "write_bag"]

@@ -13,10 +13,11 @@ Encodings (layouts as in ros-event-camera/event_camera_codecs and Prophesee's fo
 ``evt2``
     32-bit words (RAW files only).
 ``libcaer_cmp``
-    16-bit words; ``t = time_base // 1000 + offset`` (``time_base`` in ns since the epoch,
-    the offset restarting in each packet).
+    16-bit words; ``t = (time_base + 500) // 1000 + offset`` (``time_base`` in ns since the
+    epoch, rounded to the nearest microsecond as every finer time evslip reads; the offset
+    restarting in each packet).
 ``libcaer``
-    8-byte libcaer polarity events; ``t = time_base // 1000 + ts``.
+    8-byte libcaer polarity events; ``t = (time_base + 500) // 1000 + ts``.
 
 Examples
 --------
@@ -166,7 +167,7 @@ class PacketDecoder:
         """
         words = self._as_words(data, offset, message_index)
         self.start_packet()
-        time_base_us = int(time_base_ns) // 1000
+        time_base_us = (int(time_base_ns) + 500) // 1000  # rounded, halves upward
         buf = self._buf
         cols = (buf["t"], buf["x"], buf["y"], buf["p"])
         i = 0
@@ -286,7 +287,7 @@ class ChunkFiller:
         words = dec._as_words(data, offset, message_index)
         if new_packet:
             dec.start_packet()
-        time_base_us = int(time_base_ns) // 1000
+        time_base_us = (int(time_base_ns) + 500) // 1000  # rounded, halves upward
         done = []
         i, nw = 0, words.shape[0]
         while i < nw:

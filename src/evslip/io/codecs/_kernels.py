@@ -431,7 +431,8 @@ def dvs_events_decode(xy, sec_nsec, pol, signed_sec, k0, k1, out_t, out_x, out_y
     like ROS 1) every event is 16 bytes, ``x@0 y@2 sec@6 nsec@10 pol@14``; the caller builds
     the views. ``signed_sec``: the seconds are int32 (ROS 2) rather than uint32 (ROS 1).
     Checks ``nsec < 1e9``, polarity 0/1, the sensor bounds and the order policy;
-    ``t = sec * 10**6 + nsec // 1000``.
+    ``t = sec * 10**6 + (nsec + 500) // 1000`` (rounded to the nearest microsecond, halves
+    upward, as every reader converting a finer unit).
     """
     last_t, dropped = st[S_LAST_T], st[S_DROPPED]
     n = n0
@@ -450,7 +451,8 @@ def dvs_events_decode(xy, sec_nsec, pol, signed_sec, k0, k1, out_t, out_x, out_y
             break
         if signed_sec and sec >= 2**31:
             sec -= 2**32
-        err, n, last_t, dropped = _emit(sec * 1_000_000 + ns // 1000, xx, yy, p, width, height,
+        err, n, last_t, dropped = _emit(sec * 1_000_000 + (ns + 500) // 1000, xx, yy, p,
+                                        width, height,
                                         drop, out_t, out_x, out_y, out_p, n, last_t, dropped)
         if err != 0:
             break
