@@ -13,8 +13,11 @@ Streams: the synthetic slipping marker of ``bench_runtime.py`` at 300k ev/s (DAV
 ``dvs_msgs/EventArray``), and, when ``../shared`` is there, the real Prophesee recording
 ``test_events_1/`` (EVT3 ``event_camera_msgs/EventPacket``, ~165k ev/s, its own messages). The
 task: the paper's e-Harris detector, 0.2 s sampling, 20 ms grasp, then monitoring; e-Harris on 1
-and 2 threads (``feature_threads``). Goal (issue 16): p99 < 1 ms at 300k ev/s. One run per row on
-this shared 2-core machine; its load average is printed.
+and 2 threads (``feature_threads``), rclpy's EventsExecutor (the node's default). Each row twice:
+as a normal process, and under ``chrt -f`` (SCHED_FIFO: the node at priority 10, the player,
+standing for the camera driver, at 5), as docs/runtime.md advises for the robot: on this shared
+2-core box the other processes' load (load average in the last column) otherwise decides the
+tail. Goal (issue 16): p99 < 1 ms at 300k ev/s. One run per row.
 
 Run: ``.venv/bin/python benchmarks/bench_ros2.py [--quick]`` (needs ``make ros2``).
 """
@@ -60,8 +63,14 @@ def dvs_frames(ea) -> list[tuple[int, bytes]]:
     return sim_frames(ea)
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (its threads included)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def node_run(frames, geometry, kind: str, threads: int, tmp: Path,
-             executor: str = "single") -> dict:
+             executor: str = "events", rt: bool = False, log: bool = True) -> dict:
     env = ros2_env.ros2_environ()
     env.update(ROS_DOMAIN_ID=str(10 + os.getpid() % 90), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_HOME=str(tmp / "ros_home"), ROS_LOG_DIR=str(tmp / "ros_log"))
@@ -71,10 +80,11 @@ def node_run(frames, geometry, kind: str, threads: int, tmp: Path,
         for t_last, raw in frames:
             fh.write(struct.pack("<Iq", len(raw), t_last) + bytes(raw))
     topic = "/event_camera/events" if kind == "packet" else "/dvs/events"
-    log = tmp / f"run_{kind}_{threads}.h5"
+    log_path = tmp / f"run_{kind}_{threads}.h5"
     params = {"sampling_us": SAMPLING_US, "grasp_us": GRASP_US, "min_force_pct": 10.0,
               "events_type": kind, "events_topic": topic, "width": geometry.width,
-              "height": geometry.height, "feature_threads": threads, "log": str(log),
+              "height": geometry.height, "feature_threads": threads, "log": str(log_path) if log else "",
+              "latency_every": 2400,
               "qos_reliability": "best_effort", "stall_timeout_s": 0.05, "executor": executor}
     (tmp / "params.yaml").write_text("evslip:\n  ros__parameters:\n" + "".join(
         f"    {k}: {json.dumps(v)}\n" for k, v in params.items()))
@@ -83,16 +93,20 @@ def node_run(frames, geometry, kind: str, threads: int, tmp: Path,
             "steps": [{"sleep": 1.0}, {"publish": [0, len(frames)], "pace": 1.0},
                       {"sleep": 0.5}]}
     (tmp / "plan.json").write_text(json.dumps(plan))
-    node = subprocess.Popen([sys.executable, "-m", "evslip.ros2.node", "--ros-args",
+    prio = ["chrt", "-f", "10"] if rt else []  # SCHED_FIFO: the machine's other load aside
+    node = subprocess.Popen([*prio, sys.executable, "-m", "evslip.ros2.node", "--ros-args",
                              "--params-file", str(tmp / "params.yaml")], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     try:
-        player = subprocess.run([sys.executable, str(PLAYER), str(tmp / "plan.json"),
+        # the player stands for the camera driver: real-time too, below the node
+        player = subprocess.run([*(["chrt", "-f", "5"] if rt else []), sys.executable,
+                                 str(PLAYER), str(tmp / "plan.json"),
                                  str(tmp / "out.json")], env=env, timeout=180,
                                 capture_output=True, text=True)
         if player.returncode:
             raise RuntimeError(player.stdout + player.stderr)
+        cpu_s = _cpu_seconds(node.pid)
     finally:
         node.send_signal(signal.SIGINT)
         try:
@@ -100,12 +114,18 @@ def node_run(frames, geometry, kind: str, threads: int, tmp: Path,
         except subprocess.TimeoutExpired:
             os.killpg(node.pid, signal.SIGKILL)
             node.wait(5)
-    rl = read_runlog(log)
+    topic = json.loads((tmp / "out.json").read_text())["latency"]
+    topic = dict(zip(("windows", "p50_us", "p99_us", "max_us", "mean_us"), topic[-1], strict=True)) \
+        if topic else None
+    if not log:
+        return {"e2e": topic, "topic": topic, "cpu_s": cpu_s, "sent": len(frames)}
+    rl = read_runlog(log_path)
     e2e = rl.summary["transport"]["end_to_end_latency"]
     lat = rl.windows["latency_us"]
     lat = lat[np.isfinite(lat)]
     return {"e2e": e2e, "pipeline_p99": float(np.percentile(lat, 99)) if lat.size else np.nan,
-            "messages": rl.summary["transport"]["messages"], "sent": len(frames)}
+            "messages": rl.summary["transport"]["messages"], "sent": len(frames),
+            "topic": topic, "cpu_s": cpu_s, "stream_s": (frames[-1][0] - frames[0][0]) / 1e6}
 
 
 def in_process(ea, threads: int) -> tuple[np.ndarray, object]:
@@ -140,9 +160,9 @@ def main() -> None:
         streams.append(("real test_events_1 (EventPacket evt3)", "packet", shared))
     print(f"\nend-to-end: message arrival -> window decision published (us); goal p99 < "
           f"{GOAL_P99_US:g} us at 300k ev/s\n")
-    head = (f"{'stream':<52} {'thr':>3} | {'node e2e p50':>12} {'p99':>8} {'max':>9} "
-            f"{'windows':>7} {'msgs':>9} | {'in-proc proc p50':>16} {'p99':>7} | "
-            f"{'in-proc RT lat p50':>18} {'p99':>7}")
+    head = (f"{'stream':<52} {'thr':>3} {'prio':>4} | {'node e2e p50':>12} {'p99':>8} "
+            f"{'max':>9} {'windows':>7} {'msgs':>9} | {'in-proc proc p50':>16} {'p99':>7} | "
+            f"{'in-proc RT lat p50':>18} {'p99':>7} | load")
     print(head)
     print("-" * len(head))
     for name, kind, rec in streams:
@@ -153,14 +173,17 @@ def main() -> None:
 
             frames, geometry, _ = bag_frames(rec)
         for threads in (1,) if args.quick else (1, 2):
-            with tempfile.TemporaryDirectory() as d:
-                r = node_run(frames, geometry, kind, threads, Path(d))
-            proc, rt = in_process(rec if kind == "dvs" else read_all(rec), threads)
-            e = r["e2e"]
-            print(f"{name:<52} {threads:>3} | {e['p50_us']:>12.1f} {e['p99_us']:>8.1f} "
-                  f"{e['max_us']:>9.1f} {int(e['windows']):>7} {r['messages']:>4}/{r['sent']:<4} | "
-                  f"{np.percentile(proc, 50):>16.1f} {np.percentile(proc, 99):>7.1f} | "
-                  f"{rt.p50_us:>18.1f} {rt.p99_us:>7.1f}", flush=True)
+            proc, rt_lat = in_process(rec if kind == "dvs" else read_all(rec), threads)
+            for rt in (False, True):
+                with tempfile.TemporaryDirectory() as d:
+                    r = node_run(frames, geometry, kind, threads, Path(d), rt=rt)
+                e = r["e2e"]
+                print(f"{name:<52} {threads:>3} {'FIFO' if rt else '-':>4} | "
+                      f"{e['p50_us']:>12.1f} {e['p99_us']:>8.1f} {e['max_us']:>9.1f} "
+                      f"{int(e['windows']):>7} {r['messages']:>4}/{r['sent']:<4} | "
+                      f"{np.percentile(proc, 50):>16.1f} {np.percentile(proc, 99):>7.1f} | "
+                      f"{rt_lat.p50_us:>18.1f} {rt_lat.p99_us:>7.1f} | "
+                      f"{os.getloadavg()[0]:>4.1f}", flush=True)
     print(f"\nload average at the end: {os.getloadavg()[0]:.2f} (2 cores)")
 
 

@@ -127,6 +127,7 @@ def main() -> int:
 
         got["goals"] = []
         servers.append(ActionServer(node, GripperCommand, plan["action_server"], execute))
+    # (not rclpy.experimental.EventsExecutor: with it this player lost transient-local samples)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spinning = threading.Event()

@@ -19,6 +19,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -115,8 +116,9 @@ PARAMS: tuple[Param, ...] = (
     Param("qos_reliability", str, "best_effort", "event subscription: best_effort (the drivers' "
           "sensor-data QoS) or reliable", ros1=False),
     Param("qos_depth", int, 1000, "event subscription: history depth", ros1=False),
-    Param("executor", str, "single", "rclpy executor: single (SingleThreadedExecutor) or events "
-          "(rclpy.experimental.EventsExecutor: less overhead per message)", ros1=False),
+    Param("executor", str, "events", "rclpy executor: events (rclpy.experimental.EventsExecutor: "
+          "~45 us per message) or single (SingleThreadedExecutor: ~430 us per message here)",
+          ros1=False),
     Param("latency_every", int, 2000, "publish the latency summary every this many windows",
           ros1=True),
 )
@@ -299,17 +301,102 @@ class Outputs(Protocol):
 
 
 class _RunLog(runlog.RunLogWriter):
-    """The run log, whose summary also gets the transport's figures when it is closed."""
+    """The run log of a node: written by a thread of its own, off the pipeline's thread; its
+    summary also gets the transport's figures.
+
+    The pipeline appends a few rows per packet (about 2000 window rows a second with 1 ms
+    packets). Written by the pipeline's thread, every flush (each 0.5 s) stalled the windows
+    behind it: the writer joins its queued pieces with ``np.concatenate``, ~50 us per piece for
+    these structured dtypes (25-50 ms per flush), and the HDF5 writes take 1-5 ms more. Here
+    :meth:`append` only copies the rows into one preallocated block per table, under a lock; a
+    writer thread hands the blocks over and writes them every :attr:`FLUSH_EVERY_S` (HDF5 holds
+    the GIL ~1 ms per write call at most). :meth:`close` writes the rest.
+    """
 
     extra: Callable[[], dict] | None = None
+    BLOCK_ROWS = 8192
+    FLUSH_EVERY_S = 0.5
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        # the writer never flushes by itself: the thread below does
+        super().__init__(*args, flush_every_s=1e9, buffer_rows=1 << 62, **kwargs)
+        self._blocks: dict[str, list] = {}
+        self._lock = threading.Lock()
+        self._io = threading.Lock()  # one HDF5 writer at a time (the thread, close)
+        self._stop = threading.Event()
+        #: An error of the writer thread (e.g. a full disk), reported at close.
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="evslip-runlog", daemon=True)
+        self._thread.start()
+
+    def append(self, table: str, rows: Any) -> None:
+        dtype = runlog.TABLES[table]
+        if not isinstance(rows, np.ndarray):
+            rows = np.array([rows], dtype=dtype)
+        if not rows.size:
+            return
+        with self._lock:
+            block = self._blocks.get(table)
+            if block is None:
+                block = self._blocks[table] = [[], np.empty(self.BLOCK_ROWS, dtype=dtype), 0]
+            full, buf, n = block
+            if n + rows.size > buf.shape[0]:  # (a burst: keep the block, start another)
+                full.append(buf[:n])
+                buf = block[1] = np.empty(max(self.BLOCK_ROWS, rows.size), dtype=dtype)
+                n = 0
+            buf[n:n + rows.size] = rows
+            block[2] = n + rows.size
+
+    def _hand_over(self) -> None:
+        """Move the gathered rows to the writer's queue (one piece per table)."""
+        with self._lock:
+            taken = []
+            for table, block in self._blocks.items():
+                full, buf, n = block
+                if n or full:
+                    parts = [*full, buf[:n].copy()]
+                    block[0], block[2] = [], 0
+                    taken.append((table, parts))
+        for table, parts in taken:
+            rows = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            super().append(table, rows)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.FLUSH_EVERY_S):
+            try:
+                with self._io:
+                    if self.closed:
+                        return
+                    self._hand_over()
+                    super().flush()
+            except BaseException as exc:  # a full disk...: kept, raised again by close
+                self.error = exc
+                return
+
+    def flush(self) -> None:
+        with self._io:
+            self._hand_over()
+            super().flush()
 
     def close(self, *, status: str = "complete", summary: Any = None) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(10)
         if summary is not None and self.extra is not None:
             try:
                 summary = {**dict(summary), **self.extra()}
             except Exception:  # the log must still be closed
                 pass
-        super().close(status=status, summary=summary)
+        with self._io:
+            if not self.closed:
+                self._hand_over()
+            super().close(status=status, summary=summary)
+        if self.error is not None:
+            raise ConfigError(f"the run log could not be written: {self.error}")
+
+
+#: GIL switch interval of a node's process (CPython's default: 5 ms).
+SWITCH_INTERVAL_S = 0.0002
 
 
 # --------------------------------------------------------------------------- the session host
@@ -381,6 +468,11 @@ class SessionHost:
         pipeline.warmup()
         pipeline.clock = self.clock  # after the warm-up (its throwaway windows)
         realtime_gc()
+        # The transport's callback thread and the pipeline's thread share the GIL: with
+        # CPython's default 5 ms switch interval, a message arriving while the pipeline runs
+        # waits up to 5 ms (10 windows) for its callback; the ROS nodes ask for a switch every
+        # SWITCH_INTERVAL_S instead.
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         source = QueueSource(geometry, stall_timeout_s=self.stall_timeout_s,
                              metadata=self.source_meta)
         if self._pending_sampling:

@@ -126,3 +126,18 @@ def import_rclpy():
     import rclpy
 
     return rclpy
+
+
+def main() -> int:
+    """``python -m evslip.ros2.env``: the ``export`` lines of :func:`ros2_environ` for a shell
+    (``eval "$(.venv/bin/python -m evslip.ros2.env)"``), for your own rclpy scripts that use
+    the generated interface packages."""
+    env = ros2_environ()
+    for name in ("LD_LIBRARY_PATH", "AMENT_PREFIX_PATH", "PYTHONPATH", "RMW_IMPLEMENTATION",
+                 _BOOTSTRAP_DONE):
+        print(f"export {name}='{env[name]}'")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

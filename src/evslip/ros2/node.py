@@ -187,9 +187,13 @@ class _Outputs:
         self.frame_id = "event_camera"
 
     def window(self, values: list[float], end_us: int) -> None:
-        self.p_window.publish(self.F64A(layout=self.window_layout, data=values))
+        # (nobody listening: no message built; ~30 us per window saved at 2000 windows/s)
+        if self.p_window.get_subscription_count():
+            self.p_window.publish(self.F64A(layout=self.window_layout, data=values))
 
     def counts(self, raw: int, edge: int, corner: int, end_us: int) -> None:
+        if not self.p_counts.get_subscription_count():
+            return
         msg = self.V3()
         msg.header.stamp = _stamp(end_us)
         msg.header.frame_id = self.frame_id
