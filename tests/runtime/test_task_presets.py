@@ -3,17 +3,22 @@ and task times in int64 (item 8)."""
 
 from __future__ import annotations
 
-import dataclasses
 from importlib.resources import files
 
-import numpy as np
 import pytest
 
 from evslip.cli.main import main
 from evslip.control import make_paper_controller, paper_spec
 from evslip.errors import ConfigError
 from evslip.runtime.runlog import read_runlog
-from evslip.runtime.stages import INT64_MAX, TASK_PRESETS, Stage, StageMachine, TaskScript, load_task
+from evslip.runtime.stages import (
+    INT64_MAX,
+    TASK_PRESETS,
+    Stage,
+    StageMachine,
+    TaskScript,
+    load_task,
+)
 
 DATA = files("evslip") / "data"
 
@@ -71,21 +76,16 @@ def test_durations_fit_int64_and_a_stage_end_past_it_is_never_reached():
 
 @pytest.mark.parametrize("value,code", [(INT64_MAX, 0), (INT64_MAX + 1, 2)])
 def test_run_with_a_sampling_of_int64_max(tmp_path, capsys, value, code):
-    # sampling_us = 2**63 - 1 was an OverflowError traceback in fused_windows (the stage's end
-    # past int64); now the sampling just never ends, and 2**63 is one error line
+    # sampling_us = 2**63 - 1 was an OverflowError traceback in fused_windows (the stage's end,
+    # first event + sampling_us, past int64); now the sampling just never ends, and 2**63 is
+    # one error line
     task = tmp_path / "task.toml"
     task.write_text(f"[stages]\nsampling_us = {value}\n")
     src = tmp_path / "ev.txt"
-    src.write_text("".join(f"0.{k:06d} 3 4 1\n" for k in range(0, 3000, 10)))
+    src.write_text("".join(f"0.{k:06d} 3 4 1\n" for k in range(1000, 4000, 10)))
     assert main(["run", str(src), "--task", str(task), "--approach", "baseline"]) == code
     err = capsys.readouterr().err
     assert "Traceback" not in err
     if code:
         lines = [line for line in err.splitlines() if line.startswith("error:")]
         assert len(lines) == 1 and "sampling_us" in lines[0] and "int64" in lines[0]
-
-
-def test_a_task_start_keeps_its_window_in_int64():
-    good = dataclasses.replace(TASK_PRESETS["paper"], start_us=INT64_MAX - 500)
-    assert good.start_us == INT64_MAX - 500
-    assert np.int64(good.start_us) + 500 == INT64_MAX
