@@ -23,3 +23,8 @@ def test_before_issue_14_reaches_every_trial_and_builds():
 def test_bad_scenario_params_are_refused():
     with pytest.raises(ConfigError):
         run_experiment("accuracy", trials=1, scenario_params={"load": 3})
+
+
+def test_a_list_of_experiments_is_checked_name_by_name():
+    with pytest.raises(ConfigError, match="'nope'"):
+        run_experiment("features, nope", trials=1)

@@ -633,7 +633,7 @@ def run_experiment(name: str, *, trials: int | None = None, workers: int = 1,
     for sc, given in (scenario_params or {}).items():
         if not isinstance(given, Mapping):
             raise ConfigError(f"scenario_params[{sc!r}] must be a mapping of parameters")
-    names = ALL if name == "all" else (name,)
+    names = ALL if name == "all" else tuple(n.strip() for n in name.split(","))
     for n in names:
         if n not in EXPERIMENTS:
             raise ConfigError(f"unknown experiment {n!r}; choose one of "
