@@ -357,8 +357,9 @@ def test_node_matches_evslip_run(tmp_path, case, request):
 
 @needs_ros2
 def test_services_faults_and_restart(tmp_path):
-    """External task: services drive the stages; a corrupt packet, a stop and a restart; the
-    grasp command goes to a control_msgs/action/GripperCommand server."""
+    """A task file driven by services (and a controller file); corrupt packets, a publisher
+    that stops and restarts; the grasp command goes to a control_msgs/action/GripperCommand
+    server."""
     folder = DATA / "test_events_2"
     if not folder.is_dir():
         pytest.skip(f"{folder} is not there (../shared/data)")
@@ -397,7 +398,10 @@ def test_services_faults_and_restart(tmp_path):
         ]}
     plan["action_server"] = "/gripper_controller/gripper_cmd"
     plan["steps"].insert(plan["steps"].index({"wait_stage": "GRASPING"}) + 1, {"wait_goals": 1})
-    params = {"task": "external", "min_force_pct": 12.5, "stall_timeout_s": 0.05,
+    data = REPO / "src" / "evslip" / "data"
+    params = {"task": str(data / "task_external.toml"),  # a task file, and a controller file
+              "controller": str(data / "paper_controller.toml"),
+              "min_force_pct": 12.5, "stall_timeout_s": 0.05,
               "log": str(tmp_path / "node_run.h5"), "gripper": "action",
               "gripper_action": "/gripper_controller/gripper_cmd", "gripper_scale": 2.0,
               "gripper_offset": 1.0, "gripper_position": 0.01}
@@ -414,6 +418,8 @@ def test_services_faults_and_restart(tmp_path):
     assert len(got["faults"]) == 2 and all("corrupt" in f for f in got["faults"])
     run = read_runlog(tmp_path / "node_run.h5")
     assert run.status == "complete", _outputs(tmp_path)
+    assert run.task["name"] == "external-example" and run.task["max_force_pct"] == 80.0
+    assert run.task["controller"].endswith("paper_controller.toml")
     transport = run.summary["transport"]
     assert transport["corrupt_messages"] == 2
     # best effort, as the drivers publish: a message may be lost on the way (none usually is)
