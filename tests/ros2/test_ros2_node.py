@@ -473,9 +473,11 @@ def test_launch_and_params_examples_name_declared_parameters():
     """The launch file and the example parameter file use only the node's parameters."""
     names = {p.name for p in common.params_for(2)}
     root = ET.parse(ROS2 / "launch" / "evslip.launch.xml").getroot()
-    nodes = root.findall("node")
-    assert [n.get("exec") for n in nodes] == ["evslip-ros2"]
-    used = {p.get("name") for p in nodes[0].findall("param") if p.get("name")}
+    (exe,) = root.findall("executable")
+    cmd = exe.get("cmd").split()
+    assert cmd[:3] == ["$(var", "evslip)", "--ros-args"]
+    assert {a.get("name") for a in root.findall("arg")} >= {"evslip", "params", "task"}
+    used = {cmd[i + 1].split(":=")[0] for i, a in enumerate(cmd) if a == "-p"}
     assert used and used <= names, used - names
     yaml_text = (ROS2 / "launch" / "evslip.params.yaml").read_text()
     keys = {ln.strip().split(":")[0] for ln in yaml_text.splitlines()
