@@ -131,7 +131,7 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling,
         click.echo(json.dumps(doc, indent=2))
         return
     th = result.thresholds
-    click.echo(f"{input_path}: {result.n_events} events, {len(result.windows)} windows of "
+    click.echo(f"{input_path}: {result.n_events} events, {result.windows.n_windows} windows of "
                f"{result.window_us} us, approach {approach}"
                + (f" ({result.detector})" if result.detector else ""))
     click.echo(f"sampling {start_end[0]:g}:{start_end[1]:g} s -> thresholds "

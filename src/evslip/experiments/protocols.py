@@ -492,7 +492,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                "200 g, lowering to surface contact, release. The runtime pipeline samples the "
                "noise, grasps at the caging force, monitors with the feature-based detector "
                "(e-Harris, 0.5 ms) and sends the paper's fuzzy controller's force (input ranges "
-               "of the shipped paper task: edges 0-150, corners 0-50) through the safety unit to "
+               "of the built-in paper task: edges 0-100, corners 0-30) through the safety unit to "
                "the simulated gripper until the release. Q_sm: the distance between the "
                "marker's centroids from its detected corner points (clusters of corner events, "
                "weighted equally) in the last 20 ms frame showing all its corners before the "
