@@ -17,7 +17,8 @@ started with them). ``PLAN``::
                {"wait_windows": N}, {"wait_faults": N}, {"wait_stage": "DONE", "count": 1},
                {"sleep": S},
                {"wait_forward": N},                       # forward_command messages
-               {"wait_goals": N}]}                        # goals of the action server
+               {"wait_goals": N},                         # goals of the action server
+               {"wait_count": {"force": N, ...}}]}        # messages of a topic
      "action_server": "/gripper_controller/gripper_cmd"   # control_msgs GripperCommand
 
 It subscribes before it publishes (and waits until the node's subscription matches); every wait
@@ -172,7 +173,7 @@ def main() -> int:
 
     try:
         # the node's outputs must be matched before anything is published (nothing missed)
-        wait_for(lambda: all(s.get_publisher_count() > 0 for s in subs[:3]),
+        wait_for(lambda: all(s.get_publisher_count() > 0 for s in subs),
                  "the node's publishers")
         pub = new_publisher()
         for step in plan["steps"]:
@@ -216,6 +217,9 @@ def main() -> int:
             elif "wait_window_end" in step:
                 t = int(step["wait_window_end"])
                 wait_for(lambda t=t: window_end_reached(t), f"a window ending at or after {t}")
+            elif "wait_count" in step:  # e.g. {"force": 2}: the transient-local topics
+                for key, n in step["wait_count"].items():
+                    wait_for(lambda key=key, n=n: len(got[key]) >= n, f"{n} {key} messages")
             elif "wait_stage" in step:
                 name, count = step["wait_stage"], int(step.get("count", 1))
                 wait_for(lambda name=name, count=count: got["stage"].count(name) >= count,

@@ -253,21 +253,23 @@ def _compare(run, expected_log, got, tmp) -> None:
         assert getattr(run, table).tolist() == getattr(expected_log, table).tolist(), table
     keep = ("t_us", "window_start_us", "force_pct", "proposed_pct", "status", "attempts")
     assert run.commands[list(keep)].tolist() == expected_log.commands[list(keep)].tolist()
-    # what the node published: every window it closed while the data flowed, as in process
-    # (the last ones, closed by the stop, may be cut off from the player)
+    # what the node published: the windows it closed while the data flowed, as in process.
+    # (Each is checked by its start: DDS discovery may match a volatile topic a little late,
+    # and the last ones, closed by the stop, may be cut off from the player.)
     pub = np.array(got["windows"], dtype=np.float64)
-    n = len(pub)
-    assert n >= len(ref) - 2, (n, len(ref))
-    assert pub[:, WINDOW["start_us"]].astype(np.int64).tolist() == ref["start_us"][:n].tolist()
-    for name in ("stage", "slip", "raw", "edge", "corner", "on", "off"):
+    row = {int(s): i for i, s in enumerate(ref["start_us"].tolist())}
+    idx = np.array([row[int(s)] for s in pub[:, WINDOW["start_us"]]])
+    assert len(set(idx.tolist())) == len(idx) and len(idx) >= 0.9 * len(ref), (len(idx), len(ref))
+    for name in ("end_us", "stage", "slip", "raw", "edge", "corner", "on", "off"):
         assert pub[:, WINDOW[name]].astype(np.int64).tolist() == \
-            ref[name][:n].astype(np.int64).tolist(), name
-    force = np.nan_to_num(ref["force_pct"][:n], nan=-1.0)
+            ref[name][idx].astype(np.int64).tolist(), name
+    force = np.nan_to_num(ref["force_pct"][idx], nan=-1.0)
     np.testing.assert_allclose(pub[:, WINDOW["force_pct"]], force)
     counts = np.array(got["counts"])
+    cidx = np.searchsorted(ref["end_us"], counts[:, 0].astype(np.int64))
+    assert (ref["end_us"][cidx] == counts[:, 0]).all() and len(cidx) >= 0.9 * len(ref)
     assert counts[:, 1:].astype(np.int64).tolist() == \
-        np.stack([ref["raw"], ref["edge"], ref["corner"]], 1)[:len(counts)].tolist()
-    assert (counts[:, 0].astype(np.int64) == ref["end_us"][:len(counts)]).all()
+        np.stack([ref["raw"], ref["edge"], ref["corner"]], 1)[cidx].tolist()
     # thresholds: on the topic, and in every MONITORING window they judged
     th = expected_log.thresholds
     assert np.allclose(got["thresholds"], [[r["raw"], r["edge"], r["corner"]] for r in th])
@@ -278,9 +280,9 @@ def _compare(run, expected_log, got, tmp) -> None:
     assert got["stage"] == ["IDLE", "SAMPLING", "GRASPING", "MONITORING"][:len(got["stage"])]
     sent = [float(r["force_pct"]) for r in expected_log.commands if r["status"] == 0]
     assert got["force"] == pytest.approx(sent)
-    slips = [bool(s) for s in ref["slip"][:n]]
+    slips = [bool(s) for s in ref["slip"]]
     changes = [s for i, s in enumerate(slips) if i == 0 or s != slips[i - 1]]
-    assert got["slip"][:len(changes)] == changes
+    assert got["slip"] == changes[:len(got["slip"])] and len(got["slip"]) >= len(changes) - 1
     # the end-to-end latency: per window on the topic, the summary in the log and on ~/latency
     lat = pub[:, WINDOW["latency_us"]]
     assert np.isfinite(lat).mean() > 0.9 and (lat[np.isfinite(lat)] > 0).all()
@@ -288,7 +290,7 @@ def _compare(run, expected_log, got, tmp) -> None:
     e2e = transport["end_to_end_latency"]
     assert e2e["windows"] == len(mine) and 0 < e2e["p50_us"] <= e2e["p99_us"] <= e2e["max_us"]
     assert got["latency"] and got["latency"][-1][0] > 0
-    assert transport["corrupt_messages"] == 0
+    assert transport["corrupt_messages"] == 0 and transport["publish_errors"] == 0
     finite = np.isfinite(mine["latency_us"])
     assert finite.mean() > 0.9 and (mine["latency_us"][finite] > 0).all()
 
@@ -337,14 +339,20 @@ def test_node_matches_evslip_run(tmp_path, case, request):
     t_last = max(t for t, _ in frames)
     # every window ending at or before the newest event is closed while the data flow
     wait_end = max(e for e in expected_log.windows["end_us"].tolist() if e <= t_last)
+    sent = [c.force_pct for c in expected.commands if c.sent]
     plan.update(frames=str(tmp_path / "frames.bin"),
-                steps=[{"publish": [0, len(frames)]}, {"wait_window_end": wait_end}])
+                steps=[{"publish": [0, len(frames)]}, {"wait_window_end": wait_end},
+                       # (transient local: they come, however late discovery matched them)
+                       {"wait_count": {"force": len(sent), "stage": 4,
+                                       "thresholds": len(expected_log.thresholds),
+                                       "latency": 1}}])
     if CASES[case] is None:
         plan["steps"].append({"wait_forward": sum(c.sent for c in expected.commands)})
     got, code = run_node(tmp_path, params, plan)
     assert code == 0, _outputs(tmp_path)
     run = read_runlog(tmp_path / "node_run.h5")
     assert int(run.windows["end_us"][-1]) == last_end
+    assert run.summary["transport"]["publish_errors"] == 0, _outputs(tmp_path)
     _compare(run, expected_log, got, tmp_path)
     assert run.summary["transport"]["messages"] == len(frames)
     if CASES[case] is None:
@@ -358,7 +366,7 @@ def test_node_matches_evslip_run(tmp_path, case, request):
 @needs_ros2
 def test_services_faults_and_restart(tmp_path):
     """A task file driven by services (and a controller file); corrupt packets, a publisher
-    that stops and restarts; the grasp command goes to a control_msgs/action/GripperCommand
+    that stops (1 s) and restarts; the grasp command goes to a control_msgs/action/GripperCommand
     server."""
     folder = DATA / "test_events_2"
     if not folder.is_dir():
@@ -390,7 +398,7 @@ def test_services_faults_and_restart(tmp_path):
             {"wait_faults": 2},
             {"call": "grasp"}, {"wait_stage": "GRASPING"},
             {"call": "start_monitoring"}, {"wait_stage": "MONITORING"},
-            {"sleep": 0.4},               # the publisher stops: the stall clock closes windows
+            {"sleep": 1.0},               # the publisher stops: the stall clock closes windows
             {"new_publisher": True},      # ... and restarts, its clock later than the stall's
             {"publish": [half, len(frames)], "pace": 1.0, "shift_time_base_ns": "auto"},
             {"call": "recalibrate"}, {"wait_stage": "SAMPLING", "count": 2},
@@ -401,7 +409,9 @@ def test_services_faults_and_restart(tmp_path):
     data = REPO / "src" / "evslip" / "data"
     params = {"task": str(data / "task_external.toml"),  # a task file, and a controller file
               "controller": str(data / "paper_controller.toml"),
-              "min_force_pct": 12.5, "stall_timeout_s": 0.05,
+              # (a stall clock longer than the player's pauses on a loaded machine, which
+              # would otherwise make its next events late, hence dropped)
+              "min_force_pct": 12.5, "stall_timeout_s": 0.3,
               "log": str(tmp_path / "node_run.h5"), "gripper": "action",
               "gripper_action": "/gripper_controller/gripper_cmd", "gripper_scale": 2.0,
               "gripper_offset": 1.0, "gripper_position": 0.01}

@@ -552,6 +552,13 @@ class SessionHost:
 
     # -- output ------------------------------------------------------------------------------
     def _on_step(self, step: StepResult) -> None:
+        try:
+            self._publish_step(step)
+        except Exception as exc:  # logged; the session counts it and the loop goes on
+            self.log_error(f"publishing a step failed: {type(exc).__name__}: {exc}")
+            raise
+
+    def _publish_step(self, step: StepResult) -> None:
         out = self.out
         for change in step.stage_changes:
             out.stage(change.stage.name)
@@ -621,6 +628,7 @@ class SessionHost:
             "messages": self.messages, "corrupt_messages": self.corrupt,
             "corrupt_reasons": dict(self.corrupt_reasons),
             "decoder_dropped": self.decoder.dropped, "encoding": self.decoder.encoding,
+            "publish_errors": 0 if self.session is None else self.session.callback_errors,
         }}
 
     def _on_error(self, exc: BaseException) -> None:
