@@ -5,23 +5,15 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
+from detection.synthetic import noise_recording
 from evslip.cli.main import main
-from evslip.core import DAVIS240C, EventArray, make_events
 from evslip.io import write_events
 
 
 def _recording(path, burst_at_us=None, seed=0):
-    rng = np.random.default_rng(seed)
-    t = [rng.integers(0, 2_000_000, rng.poisson(8000))]
-    if burst_at_us is not None:
-        t.append(np.full(300, burst_at_us))
-    t = np.sort(np.concatenate(t))
-    ev = make_events(t, rng.integers(0, 240, t.size), rng.integers(0, 180, t.size),
-                     rng.integers(0, 2, t.size))
-    write_events(path, EventArray(ev, DAVIS240C))
+    write_events(path, noise_recording(burst_at_us=burst_at_us, seed=seed))
     return path
 
 

@@ -91,3 +91,24 @@ def make_recording(cfg: MarkerRecording = MarkerRecording()) -> EventArray:
     order = np.argsort(t, kind="stable")
     return EventArray(make_events(t[order], x[order], y[order], p[order]), g,
                       {"path": "synthetic-marker"})
+
+
+def noise_recording(*, burst_at_us: int | None = None, burst_n: int = 300, seed: int = 0,
+                    duration_us: int = 2_000_000, rate_per_s: float = 4000.0,
+                    sampling_us: int | None = None,
+                    sampling_rate_per_s: float | None = None) -> EventArray:
+    """Uniform noise over the sensor (Poisson in time), optionally with ``burst_n`` events at
+    ``burst_at_us`` and another rate over ``[0, sampling_us)``: a quiet or a not-quiet
+    sampling interval (the sampling-quietness checks)."""
+    rng = np.random.default_rng(seed)
+    split = 0 if sampling_us is None else int(sampling_us)
+    first_rate = rate_per_s if sampling_rate_per_s is None else sampling_rate_per_s
+    t = [rng.integers(0, split, rng.poisson(first_rate * split * 1e-6)) if split else
+         np.zeros(0, np.int64),
+         rng.integers(split, duration_us, rng.poisson(rate_per_s * (duration_us - split) * 1e-6))]
+    if burst_at_us is not None:
+        t.append(np.full(burst_n, burst_at_us))
+    t = np.sort(np.concatenate(t))
+    ev = make_events(t, rng.integers(0, 240, t.size), rng.integers(0, 180, t.size),
+                     rng.integers(0, 2, t.size))
+    return EventArray(ev, DAVIS240C)

@@ -7,26 +7,16 @@ detector; ``detect`` now says so on its result (and the CLI on stderr and in its
 import numpy as np
 import pytest
 
-from evslip.core import DAVIS240C, EventArray, make_events
+from detection.synthetic import noise_recording
 from evslip.detection import detect
 from evslip.detection.calibration import QUIET_FACTOR, sampling_warnings
 from evslip.detection.windows import WindowCounts
 
 
-def _noise(rng, t0, t1, rate_per_s):
-    n = rng.poisson(rate_per_s * (t1 - t0) * 1e-6)
-    return rng.integers(t0, t1, n)
-
-
-def _recording(burst_at_us=None, burst_n=300, seed=0, sampling_rate=4000.0, rest_rate=4000.0):
-    rng = np.random.default_rng(seed)
-    t = [_noise(rng, 0, 1_000_000, sampling_rate), _noise(rng, 1_000_000, 3_000_000, rest_rate)]
-    if burst_at_us is not None:
-        t.append(np.full(burst_n, burst_at_us))
-    t = np.sort(np.concatenate(t))
-    ev = make_events(t, rng.integers(0, 240, t.size), rng.integers(0, 180, t.size),
-                     rng.integers(0, 2, t.size))
-    return EventArray(ev, DAVIS240C)
+def _recording(burst_at_us=None, seed=0, sampling_rate=4000.0, rest_rate=4000.0):
+    return noise_recording(burst_at_us=burst_at_us, seed=seed, rate_per_s=rest_rate,
+                           sampling_us=1_000_000, sampling_rate_per_s=sampling_rate,
+                           duration_us=3_000_000)
 
 
 @pytest.mark.parametrize("seed", range(5))

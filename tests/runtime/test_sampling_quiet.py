@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from evslip.core import DAVIS240C, EventArray, make_events
+from detection.synthetic import noise_recording
 from evslip.runtime.stages import TaskScript
 from runtime.helpers import offline_reference, run_replay
 
@@ -13,14 +11,7 @@ TASK = TaskScript(sampling_us=1_000_000, grasp_us=0, min_force_pct=5.0, max_forc
 
 
 def _recording(burst_at_us=None, seed=0):
-    rng = np.random.default_rng(seed)
-    t = [rng.integers(0, 2_000_000, rng.poisson(8000))]
-    if burst_at_us is not None:
-        t.append(np.full(300, burst_at_us))
-    t = np.sort(np.concatenate(t))
-    ev = make_events(t, rng.integers(0, 240, t.size), rng.integers(0, 180, t.size),
-                     rng.integers(0, 2, t.size))
-    return EventArray(ev, DAVIS240C)
+    return noise_recording(burst_at_us=burst_at_us, seed=seed)
 
 
 def test_a_burst_in_sampling_is_a_sampling_fault_and_matches_detect():
