@@ -168,6 +168,7 @@ def open_events(path: str | os.PathLike[str], *, chunk_size: int = DEFAULT_CHUNK
     elif fmt not in FORMATS:
         raise ConfigError(f"format={fmt!r} is not one of {', '.join(FORMATS)}")
     opener, reader_name = _opener(fmt)
+    check_options(options, READ_OPTIONS[fmt], f"{reader_name} ({fmt})", always=("chunk_size",))
     return _call_with_options(opener, reader_name, path, chunk_size=chunk_size, **options)
 
 
@@ -201,6 +202,116 @@ def _opener(fmt: str) -> tuple[Callable[..., EventStream], str]:
         from evslip.io.prophesee import open_dat
         return open_dat, "Prophesee DAT reader"
     raise ConfigError(f"no reader for format {fmt!r}")
+
+
+# --------------------------------------------------------------------------- option checks
+# Every option a reader or writer takes, declared once per format with its accepted values, and
+# checked here before the reader or writer runs: an unknown option or a bad value is one
+# ConfigError naming the option, what it accepts and the format's options, in the library as on
+# the command line (``tests/io/test_options.py`` fuzzes formats x options).
+class _Opt:
+    """An option's check: ``check(value)`` is true when ``value`` is accepted; ``what`` says
+    what is accepted, in words."""
+
+    def __init__(self, what: str, check: Callable[[Any], bool]) -> None:
+        self.what, self.check = what, check
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _choice(*values: Any) -> _Opt:
+    return _Opt("one of " + ", ".join(map(repr, values)),
+                lambda v: any(v is c if c is None else (isinstance(v, str) and v == c)
+                              for c in values))
+
+
+def _int_range(lo: int, hi: int | None = None, *, none: bool = False) -> _Opt:
+    what = f"an integer {lo}..{hi}" if hi is not None else f"an integer >= {lo}"
+    return _Opt(what + (" or None" if none else ""),
+                lambda v: (none and v is None) or (_is_int(v) and v >= lo
+                                                    and (hi is None or v <= hi)))
+
+
+def _optional_int() -> _Opt:
+    return _Opt("an integer or None", lambda v: v is None or _is_int(v))
+
+
+def _optional_str() -> _Opt:
+    return _Opt("a string or None", lambda v: v is None or isinstance(v, str))
+
+
+_BOOL = _Opt("True or False", lambda v: isinstance(v, (bool, np.bool_)))
+_STR = _Opt("a non-empty string", lambda v: isinstance(v, str) and v != "")
+_GEOMETRY = _Opt("a SensorGeometry or None", lambda v: v is None or isinstance(v, SensorGeometry))
+_SIZE = _int_range(1, 65536, none=True)
+_UNSORTED = _choice(*ON_UNSORTED)
+_COMMON = {"geometry": _GEOMETRY, "width": _SIZE, "height": _SIZE, "on_unsorted": _UNSORTED}
+
+
+def _columns_opt(iterable: bool) -> _Opt:
+    def ok(v: Any) -> bool:
+        if v is None or isinstance(v, str):
+            return True
+        return iterable and isinstance(v, (list, tuple)) and all(isinstance(c, str) for c in v)
+    return _Opt("None or a string of the letters t, x, y, p (e.g. 'xytp')"
+                + (" or a list of column names" if iterable else ""), ok)
+
+
+_ARRAY_UNIT = _choice(None, "s", "ms", "us", "ns")
+
+#: The options of each reader (besides ``chunk_size``), by format.
+READ_OPTIONS: dict[str, dict[str, _Opt]] = {
+    "text": {**_COMMON, "time_unit": _choice("auto", "s", "ms", "us", "ns"),
+             "columns": _columns_opt(True), "block_bytes": _int_range(1)},
+    "npy": {**_COMMON, "time_unit": _ARRAY_UNIT, "columns": _columns_opt(False)},
+    "npz": {**_COMMON, "time_unit": _ARRAY_UNIT, "columns": _columns_opt(False),
+            "key": _optional_str()},
+    "hdf5": {**_COMMON, "time_unit": _ARRAY_UNIT, "t_start_us": _optional_int(),
+             "t_end_us": _optional_int()},
+    "aedat4": {**_COMMON, "stream_id": _int_range(0, none=True)},
+    "rosbag1": {**_COMMON, "topic": _optional_str(), "fast": _BOOL},
+    "raw": {**_COMMON, "decoder": _choice("auto", "evt3", "evslip")},
+    "dat": dict(_COMMON),
+}
+READ_OPTIONS["rosbag2"] = READ_OPTIONS["rosbag1"]
+
+_BAG_WRITE = {"topic": _STR, "frame_id": _Opt("a string", lambda v: isinstance(v, str)),
+              "events_per_message": _int_range(1),
+              "message_period_us": _int_range(1, none=True),
+              "wrench": _Opt("a structured array of wrench samples or None",
+                             lambda v: v is None or isinstance(v, np.ndarray)),
+              "wrench_topic": _STR, "storage": _choice("sqlite3", "mcap"), "overwrite": _BOOL}
+
+#: The options of each writer (besides ``geometry`` and ``format``), by format.
+WRITE_OPTIONS: dict[str, dict[str, _Opt]] = {
+    "text": {"time_unit": _choice("s", "us"), "sep": _choice(None, " ", ",", "\t", ";"),
+             "header": _BOOL},
+    "npy": {},
+    "npz": {"compress": _BOOL},
+    "hdf5": {"compression": _choice("gzip", "lzf", None), "compression_level": _int_range(0, 9),
+             "chunk_events": _int_range(1), "index_step_us": _int_range(1)},
+    "rosbag1": _BAG_WRITE,
+    "rosbag2": _BAG_WRITE,
+}
+
+
+def check_options(options: dict[str, Any], accepted: dict[str, _Opt], name: str,
+                  always: tuple[str, ...] = ()) -> None:
+    """Raise :class:`ConfigError` for an option not in ``accepted`` (nor ``always``) or a value
+    it does not accept; the message names the option, what it accepts and ``name``'s options."""
+    known = ", ".join([*always, *accepted]) or "none"
+    unknown = sorted(set(options) - set(accepted) - set(always))
+    if unknown:
+        raise ConfigError(f"the {name} does not understand option(s) "
+                          f"{', '.join(map(repr, unknown))}; it accepts: {known}")
+    for key, value in options.items():
+        opt = accepted.get(key)
+        if opt is not None and not opt.check(value):
+            shown = repr(value) if len(repr(value)) <= 60 else type(value).__name__
+            raise ConfigError(f"the {name}: {key} must be {opt.what}, got {shown} "
+                              f"(its options: {known})")
 
 
 def _call_with_options(func: Callable[..., Any], name: str, *args: Any, **options: Any) -> Any:
@@ -525,6 +636,10 @@ def _write_events(path: str | os.PathLike[str], events: Any, *,
                   geometry: SensorGeometry | None, format: str | None, **options: Any) -> None:
     check_target(os.fspath(path).rstrip("/") or os.fspath(path))
     fmt = write_format(path, format)
+    check_options(options, WRITE_OPTIONS[fmt], f"{fmt} writer", always=("geometry", "format"))
+    if not _GEOMETRY.check(geometry):
+        raise ConfigError(f"the {fmt} writer: geometry must be {_GEOMETRY.what}, got "
+                          f"{geometry!r}")
     chunks, geometry, _ = _source(events, geometry)
     target = os.fspath(path)
     if fmt in ("hdf5", "rosbag1", "rosbag2") and geometry is None:
