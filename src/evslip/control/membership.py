@@ -107,6 +107,10 @@ class Trapezoidal:
         return y
 
 
+#: Smallest Gaussian sigma: ``2 sigma^2`` stays a normal float (no underflow, no warning).
+MIN_SIGMA = 1e-150
+
+
 @dataclass(frozen=True)
 class Gaussian:
     """Gaussian ``exp(-(x - mean)^2 / (2 sigma^2))``, ``sigma > 0``.
@@ -122,6 +126,9 @@ class Gaussian:
         mean, sigma = _finite("gaussian", (self.mean, self.sigma))
         if not sigma > 0.0:
             raise ConfigError(f"gaussian needs sigma > 0, got {sigma}")
+        if sigma < MIN_SIGMA:  # 2 sigma^2 would underflow to 0 (or lose its digits)
+            raise ConfigError(f"gaussian needs sigma >= {MIN_SIGMA:g} (the square of a smaller "
+                              f"sigma underflows), got {sigma:g}")
         object.__setattr__(self, "mean", mean)
         object.__setattr__(self, "sigma", sigma)
 
@@ -132,7 +139,8 @@ class Gaussian:
     def sample(self, x: np.ndarray) -> np.ndarray:
         """Membership at each point of ``x`` (1-D float array)."""
         x = np.asarray(x, dtype=np.float64)
-        return np.exp(-((x - self.mean) ** 2.0) / (2 * self.sigma**2.0))
+        with np.errstate(over="ignore"):  # a huge distance is membership exp(-inf) = 0
+            return np.exp(-((x - self.mean) ** 2.0) / (2 * self.sigma**2.0))
 
 
 MembershipFunction = Triangular | Trapezoidal | Gaussian
