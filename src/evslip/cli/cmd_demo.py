@@ -50,6 +50,7 @@ def demo(out, seed, scenario, input_path, sampling_s, overwrite):
         for r in s["episode_rows"]:
             table.add_row(str(r[0]), f"{r[1]:.4f}", f"{r[2]:.1f}", str(r[3]), str(r[4]),
                           _fmt(r[5]))
+        console.print(f"times from the first event at t0 = {s['t0_us']} us")
         console.print(table)
         console.print(f"{len(s['episodes'])} slip episodes, N_control = {s['n_control']}")
     else:

@@ -134,20 +134,25 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling,
     click.echo(f"{input_path}: {result.n_events} events, {result.windows.n_windows} windows of "
                f"{result.window_us} us, approach {approach}"
                + (f" ({result.detector})" if result.detector else ""))
+    # One convention for printed times (docs/detection.md): seconds from the first event, whose
+    # absolute time is said once here; the JSON keeps absolute microseconds.
+    t0 = result.origin_us
+    click.echo(f"times from the first event at t0 = {t0} us")
     click.echo(f"sampling {start_end[0]:g}:{start_end[1]:g} s -> thresholds "
                f"raw {th.raw:g}, edge {th.edge:g}, corner {th.corner:g} (S_bias {th.sbias:g}, "
                f"floor {th.floor:g})")
     click.echo(f"{len(result.episodes)} slip episode(s), "
                f"{int(result.decisions.slip.sum())} slip window(s)")
     for ep in result.episodes[:10]:
-        click.echo(f"  {(ep.start_us - result.origin_us) * 1e-6:.6f} s  "
+        click.echo(f"  {(ep.start_us - t0) * 1e-6:.6f} s  "
                    f"{ep.n_windows} window(s)  incipient raw {ep.incipient_raw} "
                    f"edge {ep.incipient_edge} corner {ep.incipient_corner}")
     if len(result.episodes) > 10:
         click.echo(f"  ... {len(result.episodes) - 10} more")
     if result.trial is not None:
         lat = result.trial.latency_us
-        click.echo(f"F/T onset(s) {result.force.onsets_us.tolist()}: trial {result.trial.label}"
+        onsets = ", ".join(f"{(int(o) - t0) * 1e-6:.6f} s" for o in result.force.onsets_us)
+        click.echo(f"F/T onset(s) {onsets or 'none'}: trial {result.trial.label}"
                    + (f", latency {lat} us" if lat is not None else ""))
 
 

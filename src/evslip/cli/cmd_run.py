@@ -154,8 +154,8 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
         click.echo("", err=True)
     s = report.summary
     if as_json:
-        click.echo(json.dumps({"status": report.status, "wall_s": report.wall_s, **s},
-                              default=str))
+        click.echo(json.dumps(json_safe({"status": report.status, "wall_s": report.wall_s, **s}),
+                              allow_nan=False))
     else:
         final = "-" if s["force_pct"] is None else f"{s['force_pct']:.2f}"
         click.echo(f"{report.status}: {s['windows']} windows, {s['slip_windows']} slip windows, "
@@ -172,6 +172,30 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
                    "--sampling-s / --grasp-s or give a longer recording", err=True)
     if report.status == "interrupted":
         raise SystemExit(130)
+
+
+def json_safe(value):
+    """``value`` with every NaN or infinite float (Python or NumPy) made ``None`` (JSON null),
+    NumPy scalars and arrays made Python numbers and lists, tuples lists, and anything else
+    JSON cannot hold made its ``str``: ``json.dumps(..., allow_nan=False)`` then writes strict
+    JSON (no bare ``NaN``, which ``json.loads`` of other languages refuse)."""
+    import math
+
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    return str(value)
 
 
 COMMANDS = [run]

@@ -130,12 +130,16 @@ def demo_recording(path: str | Path, out: str | Path, *,
                           "end_us": int(s["start_us"][-1]) + task.window_us}]}
     fig = task_figure(series, out / "task.png", title=f"{Path(path).name}: detection and control")
     eps = list(pipeline.episodes)
-    rows = [[i + 1, e.start_us * 1e-6, (e.end_us - e.start_us) / 1000, e.incipient_edge,
+    # Printed times are seconds from the first event (docs/detection.md, "Times"); the JSON
+    # (episodes, commands) keeps absolute microseconds, and t0_us says where the zero is.
+    origin = pipeline.counter.origin_us
+    t0 = int(origin) if origin is not None else t0
+    rows = [[i + 1, (e.start_us - t0) * 1e-6, (e.end_us - e.start_us) / 1000, e.incipient_edge,
              e.incipient_corner,
              next((c.force_pct for c in commands if c.reason != "grasp"
                    and e.start_us <= c.window_start_us < e.end_us), None)]
             for i, e in enumerate(eps)]
-    summary = {"mode": "recording", "input": str(path), "sampling_s": sampling_s,
+    summary = {"mode": "recording", "input": str(path), "sampling_s": sampling_s, "t0_us": t0,
                "n_events": pipeline.n_events, "n_windows": pipeline.n_windows,
                "episodes": [e.to_json() for e in eps],
                "n_control": sum(1 for c in commands if c.reason != "grasp"),
@@ -146,7 +150,8 @@ def demo_recording(path: str | Path, out: str | Path, *,
         f"Noise sampled over the first {sampling_s:g} s (nothing may move then), then the "
         "feature-based detector (e-Harris, 500 us) and the paper's fuzzy controller; no gripper "
         "is attached, the forces are those the controller would have commanded.",
-        f"{len(eps)} slip episodes, {summary['n_control']} force adjustments."],
+        f"{len(eps)} slip episodes, {summary['n_control']} force adjustments; times from the "
+        f"first event at t0 = {t0} us."],
         tables=[Table("Slip episodes", ["#", "start s", "length ms", "incipient edges",
                                         "incipient corners", "force commanded %"], rows)],
         figures=[(Path(fig), "F/T (when the recording has it), events, edge and corner counts, "
