@@ -23,7 +23,7 @@ def test_force_plain_and_json(capsys):
     ref = make_paper_controller().decide(40.0, 12.0)
     assert code == 0 and out.strip() == f"{ref:.4f} %"
     code, out, _ = run(capsys, "control", "--edge", "40", "--corner", "12", "--json")
-    assert code == 0 and json.loads(out) == {"force": ref}
+    assert code == 0 and json.loads(out) == {"force": ref, "clipped": False}
 
 
 def test_ranges_change_the_force(capsys):
@@ -43,7 +43,8 @@ def test_config_file_and_no_command(capsys, tmp_path):
     path.write_text(text, encoding="utf-8")
     code, out, _ = run(capsys, "control", "--edge", "5", "--corner", "5", "--config",
                        str(path), "--json")
-    assert code == 0 and json.loads(out) == {"force": None, "reason": "no rule fires"}
+    assert code == 0 and json.loads(out) == {"force": None, "reason": "no rule fires",
+                                             "clipped": False}
     code, out, _ = run(capsys, "control", "--edge", "5", "--corner", "5", "--config", str(path))
     assert code == 0 and "no command" in out
     code, out, _ = run(capsys, "control", "--edge", "1", "--corner", "2", "--config",
