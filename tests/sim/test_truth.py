@@ -81,7 +81,7 @@ def test_a_released_grasp_is_not_slip():
     sim = Simulation(sc, seed=0, vision=False)
     rows = np.concatenate([s.truth_rows for s in sim.iter_steps(chunk_us=200_000)])
     t = rows["t"]
-    released = 800_000 + sim.step_us  # the opening force acts from the step after release_s
+    released = 800_000  # the opening force acts from the step starting at release_s
     assert rows["grasped"][t < 800_000].all()
     assert not rows["grasped"][t > released].any()
     # Released, the fingers drop to the arm's set point along the box while still within
