@@ -78,7 +78,8 @@ def main() -> int:
     lock = threading.Lock()
     latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    volatile = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
+    history = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
     newest_end = [float("-inf")]
 
@@ -104,11 +105,11 @@ def main() -> int:
     ]
     if plan.get("windows", True):
         subs.append(node.create_subscription(Float64MultiArray, f"{ns}/window",
-                                             keep("windows", lambda m: list(m.data)), volatile))
+                                             keep("windows", lambda m: list(m.data)), history))
     if plan.get("counts", True):
         subs.append(node.create_subscription(Vector3Stamped, f"{ns}/counts", keep(
             "counts", lambda m: [m.header.stamp.sec * 1_000_000 + m.header.stamp.nanosec // 1000,
-                                 m.vector.x, m.vector.y, m.vector.z]), volatile))
+                                 m.vector.x, m.vector.y, m.vector.z]), history))
     if plan.get("forward_topic"):
         subs.append(node.create_subscription(Float64MultiArray, plan["forward_topic"], keep(
             "forward", lambda m: list(m.data)), 100))

@@ -339,11 +339,16 @@ def test_node_matches_evslip_run(tmp_path, case, request):
     t_last = max(t for t, _ in frames)
     # every window ending at or before the newest event is closed while the data flow
     wait_end = max(e for e in expected_log.windows["end_us"].tolist() if e <= t_last)
+    n_stream = int(np.count_nonzero(expected_log.windows["end_us"] <= t_last))
+    slips = expected_log.windows["slip"][:n_stream].astype(bool)
+    n_slip_changes = 1 + int(np.count_nonzero(slips[1:] != slips[:-1]))
     sent = [c.force_pct for c in expected.commands if c.sent]
     plan.update(frames=str(tmp_path / "frames.bin"),
                 steps=[{"publish": [0, len(frames)]}, {"wait_window_end": wait_end},
                        # (transient local: they come, however late discovery matched them)
-                       {"wait_count": {"force": len(sent), "stage": 4,
+                       {"wait_count": {"windows": n_stream, "counts": n_stream,
+                                       "slip": n_slip_changes, "force": len(sent),
+                                       "stage": 4,
                                        "thresholds": len(expected_log.thresholds),
                                        "latency": 1}}])
     if CASES[case] is None:

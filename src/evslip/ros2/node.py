@@ -176,8 +176,11 @@ class _Outputs:
             label=",".join(common.LATENCY_FIELDS), size=len(common.LATENCY_FIELDS),
             stride=len(common.LATENCY_FIELDS))])
         latched = _latched_qos()
-        self.p_window = node.create_publisher(Float64MultiArray, "~/window", 10000)
-        self.p_counts = node.create_publisher(Vector3Stamped, "~/counts", 10000)
+        # transient local as well: a subscriber that joins (or whose discovery completes)
+        # late gets the last 10000 windows (5 s) too
+        history = _latched_qos(10000)
+        self.p_window = node.create_publisher(Float64MultiArray, "~/window", history)
+        self.p_counts = node.create_publisher(Vector3Stamped, "~/counts", history)
         self.p_slip = node.create_publisher(Bool, "~/slip", latched)
         self.p_stage = node.create_publisher(String, "~/stage", latched)
         self.p_force = node.create_publisher(Float64, "~/grip_force", latched)
