@@ -397,7 +397,10 @@ def test_ctrl_c_always_stops_convert_cleanly(big_text, tmp_path, suffix, delays)
                 proc.wait()
         err = err.decode()
         assert "Traceback" not in err and "Exception ignored" not in err, (delay, err)
-        if proc.returncode == 0:  # the signal came after the work was done
+        late = proc.returncode == 0 or (proc.returncode == -signal.SIGINT
+                                        and f"wrote {BIG:,} events" in err)
+        if late:  # the signal came after the work was done (exit 0, or during the interpreter's
+            # shutdown, when Python's default handler is back: killed by SIGINT, output complete)
             assert f"wrote {BIG:,} events" in err
             assert len(read_events(dst)) == BIG
             assert sorted(os.listdir(d)) == [dst.name]
