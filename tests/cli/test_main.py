@@ -41,3 +41,30 @@ def test_a_command_imports_only_its_own_module():
                                  "numba")) for m in loaded), loaded
     everything = {m for m in _modules_after(["--help"]) if m.startswith("evslip.cli.cmd_")}
     assert everything == {f"evslip.cli.cmd_{name}" for name in ALL}
+
+
+def test_a_ctrl_c_wrapped_by_an_import_is_aborted_not_a_traceback(capsys, monkeypatch):
+    """A Ctrl-C while a module is imported can arrive as "RuntimeError: Error calling
+    __set_name__ ..." chained to the KeyboardInterrupt (ipaddress, Python 3.11): 'aborted'."""
+    import click
+
+    import evslip.cli.main as cli_main
+
+    def wrapped(*args, **kwargs):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise RuntimeError("Error calling __set_name__ on 'cached_property'") from exc
+
+    monkeypatch.setattr(click.Group, "main", wrapped)
+    assert cli_main.main(["info", "x"]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "aborted"
+
+    def other(*args, **kwargs):
+        raise RuntimeError("a real bug")
+
+    monkeypatch.setattr(click.Group, "main", other)
+    import pytest
+
+    with pytest.raises(RuntimeError, match="a real bug"):
+        cli_main.main(["info", "x"])

@@ -87,6 +87,17 @@ def _register_commands(group: click.Group) -> None:
                     group.add_command(command)
 
 
+def _caused_by_ctrl_c(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised because of a KeyboardInterrupt (its cause or context chain)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (used by the console script and by tests).
 
@@ -108,6 +119,14 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("aborted", err=True)
         return EXIT_INTERRUPTED
     except KeyboardInterrupt:  # a Ctrl-C outside click's own handling (parsing, cleanup)
+        click.echo("\naborted", err=True)
+        return EXIT_INTERRUPTED
+    except RuntimeError as exc:
+        # A Ctrl-C while a module is being imported can surface wrapped: Python turns an
+        # exception raised in a class body's __set_name__ into "RuntimeError: Error calling
+        # __set_name__ ..." chained to the KeyboardInterrupt (seen with ipaddress, 3.11)
+        if not _caused_by_ctrl_c(exc):
+            raise
         click.echo("\naborted", err=True)
         return EXIT_INTERRUPTED
     except click.exceptions.Exit as exc:
