@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 DEMO_EXTRAS := sim
-TEST_EXTRAS := dev,sim,dist,aedat4,evt3
+TEST_EXTRAS := dev,sim,dist,aedat4,evt3,dv,nd,hdf5,view,compat
 PYTEST_ARGS ?= -n 2
 
 .PHONY: demo test install lint bench clean ros2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -210,3 +211,36 @@ def test_feature_threads_need_the_default_feature_detector():
         Pipeline(TaskScript(detector="arcstar"), geometry=DAVIS240C, feature_threads=2)
     with pytest.raises(ConfigError, match="threads must be 1 or 2"):
         Pipeline(TaskScript(), geometry=DAVIS240C, feature_threads=4)
+
+
+def test_the_event_tap_sees_every_accepted_event_with_its_label(synthetic):
+    seen_t, seen_lab = [], []
+
+    def tap(events, labels):
+        seen_t.append(events["t"].copy())
+        seen_lab.append(labels.copy())
+
+    tapped = run_replay(synthetic, SYN_TASK, event_tap=tap)
+    plain = run_replay(synthetic, SYN_TASK)
+    assert commands_of(tapped) == commands_of(plain)  # observing changes nothing
+    t = np.concatenate(seen_t)
+    assert t.tolist() == synthetic.events["t"].tolist()
+    from evslip.features import make_detector
+
+    ref = make_detector(SYN_TASK.detector, preset=SYN_TASK.preset, geometry=synthetic.geometry)
+    assert np.concatenate(seen_lab).tolist() == ref.process(synthetic.events)[0].tolist()
+
+
+def test_a_failing_event_tap_is_switched_off_and_the_loop_goes_on(synthetic):
+    calls = []
+
+    def tap(events, labels):
+        calls.append(len(events))
+        raise RuntimeError("viewer gone")
+
+    tapped = run_replay(synthetic, SYN_TASK, event_tap=tap)
+    assert len(calls) == 1 and tapped.event_tap is None
+    assert [f.kind for f in tapped.faults].count("observer") == 1
+    assert commands_of(tapped) == commands_of(run_replay(synthetic, SYN_TASK))
+    with pytest.raises(ConfigError, match="event_tap"):
+        Pipeline(SYN_TASK, geometry=synthetic.geometry, event_tap=5)

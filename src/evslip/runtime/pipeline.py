@@ -40,6 +40,8 @@ Faults (each is recorded in :attr:`Pipeline.faults` and the run log's ``faults``
     (:func:`evslip.detection.calibration.sampling_warnings`: one window far above the stage's
     99th percentile sets the threshold); each finding is a ``sampling`` fault, kept in
     :attr:`Pipeline.sampling_warnings` too. The thresholds are used all the same.
+    *observer fails*: an ``event_tap`` that raises is switched off (``observer`` fault); the
+    loop goes on.
     *Ctrl-C*: see :func:`evslip.runtime.runner.run`; :meth:`close` flushes the run log.
 
 Force invariant
@@ -262,6 +264,11 @@ class Pipeline:
         Threads of the default feature detector: 2 runs e-Harris on the caller and a worker
         thread, same labels, ~1.6x less time per window, a second core kept busy while the
         stream flows (:mod:`evslip.features.threads`). Only for ``harris``.
+    event_tap:
+        ``event_tap(events, labels)`` is called with every chunk's accepted events and their
+        labels (``None`` for an approach without features) before its windows are processed,
+        on the caller's thread: for observers such as a live view. Both arrays are only valid
+        during the call (copy what you keep); keep it short, it runs inside the loop.
     """
 
     def __init__(self, task: TaskScript, *, geometry: SensorGeometry,
@@ -269,7 +276,8 @@ class Pipeline:
                  feature_detector: Any = None, log: RunLogWriter | None = None,
                  clock: Callable[[int], int] | None = None, retries: int = 2,
                  on_backwards: str = "drop", min_sampling_windows: int = MIN_SAMPLING_WINDOWS,
-                 feature_threads: int = 1) -> None:
+                 feature_threads: int = 1,
+                 event_tap: Callable[[np.ndarray, np.ndarray | None], Any] | None = None) -> None:
         if not isinstance(task, TaskScript):
             raise ConfigError(f"task must be a TaskScript, got {type(task).__name__}")
         if on_backwards not in BACKWARDS_POLICIES:
@@ -347,6 +355,9 @@ class Pipeline:
         self._horizon: int | None = None  # advance_to time: events before it come too late
         self.closed = False
         self.finished = False
+        if event_tap is not None and not callable(event_tap):
+            raise ConfigError(f"event_tap must be callable, got {type(event_tap).__name__}")
+        self.event_tap = event_tap
 
     def warmup(self) -> float:
         """Load (or compile) every numba kernel the loop calls, on throwaway copies, so the
@@ -506,6 +517,8 @@ class Pipeline:
             else:
                 lab, has = _NO_I8, False
             self.n_events += events.size
+            if self.event_tap is not None:
+                self._tap(events, lab if has else None)
         else:
             t, p, lab, has = _NO_T, _NO_I8, _NO_I8, False
         horizon = _NONE
@@ -514,6 +527,15 @@ class Pipeline:
             if self._horizon is None or until_us > self._horizon:
                 self._horizon = until_us
         return self._process(t, lab, p, has, horizon, start_ns)
+
+    def _tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:
+        """An observer's failure never stops the control loop: reported once, then it is off."""
+        try:
+            self.event_tap(events, labels)
+        except Exception as exc:
+            self.event_tap = None
+            self._fault(int(events["t"][0]), "observer",
+                        f"the event tap failed and was switched off: {exc!r}")
 
     def advance_to(self, t_us: int) -> StepResult:
         """No event before ``t_us`` will come (a quiet or stalled sensor): close windows."""
