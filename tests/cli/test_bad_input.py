@@ -13,15 +13,15 @@ CASES = [
     (["run", "{good}", "--quiet", "--sampling-s", "0.0025", "--log", "{good}"],
      "is the input file"),
     (["features", "{npy}", "--out", "{npy}"], "is the input file"),
-    (["detect", "{good}", "--approach", "baseline", "--sampling", "0:0.001", "--out", "{good}"], "is the input file"),
-    (["detect", "{good}", "--approach", "baseline", "--sampling", "0:0.001", "--out", "{out}/a.json", "--windows",
+    (["detect", "{good}", "--approach", "baseline", "--sampling-s", "0:0.001", "--out", "{good}"], "is the input file"),
+    (["detect", "{good}", "--approach", "baseline", "--sampling-s", "0:0.001", "--out", "{out}/a.json", "--windows",
       "{out}/a.json"], "are the same file"),
     # figures only as PNG / PDF / SVG, refused before any work
-    (["detect", "{good}", "--approach", "baseline", "--sampling", "0:0.001", "--plot", "{out}/p.xyz"], "write a figure"),
+    (["detect", "{good}", "--approach", "baseline", "--sampling-s", "0:0.001", "--plot", "{out}/p.xyz"], "write a figure"),
     (["control", "--surface", "{out}/s.raw"], "write a figure"),
     # numbers out of range
     (["info", "{good}", "--chunk-size", "100000000000"], "--chunk-size"),
-    (["detect", "{good}", "--approach", "baseline", "--sampling", "0:0.001", "--window-us", "9223372036854775808"],
+    (["detect", "{good}", "--approach", "baseline", "--sampling-s", "0:0.001", "--window-us", "9223372036854775808"],
      "--window-us"),
     (["run", "{good}", "--quiet", "--sampling-s", "nan"], "finite number of seconds"),
     (["run", "{good}", "--quiet", "--grasp-s", "inf"], "finite number of seconds"),
@@ -33,7 +33,7 @@ CASES = [
     (["run", "{good}", "--quiet", "--task", "{png}"], "not UTF-8 text"),
     (["convert", "{good}", "{good}/x.npy"], "Not a directory"),
     (["convert", "{neg}", "{out}/n.bag"], "cannot hold negative times"),
-    (["detect", "{good}", "--approach", "edge", "--detector", "fast", "--sampling", "0:0.001"],
+    (["detect", "{good}", "--approach", "edge", "--detector", "fast", "--sampling-s", "0:0.001"],
      "labels no"),
 ]
 

@@ -94,7 +94,7 @@ def one_error_line(result) -> str:
 def _file_options(i: Path) -> dict[str, tuple[str, list[str], list[Path]]]:
     """option id -> (suffix the target needs, argv with {T} for the target, the inputs read)."""
     rec = str(i / "rec.txt")
-    det = ["detect", rec, "--approach", "baseline", "--sampling", "0:0.01"]
+    det = ["detect", rec, "--approach", "baseline", "--sampling-s", "0:0.01"]
     run = ["run", rec, "--quiet", "--sampling-s", "0.0025", "--grasp-s", "0"]
     return {
         "convert text": (".txt", ["convert", rec, "{T}", "--format", "text"], [i / "rec.txt"]),

@@ -28,11 +28,11 @@ def test_detect_prints_the_origin_and_times_from_it(tmp_path, capsys):
     ea = make_recording(cfg)
     rec = tmp_path / "rec.npy"
     write_events(rec, ea)
-    assert main(["detect", str(rec), "--approach", "baseline", "--sampling", "0:0.1"]) == 0
+    assert main(["detect", str(rec), "--approach", "baseline", "--sampling-s", "0:0.1"]) == 0
     out = capsys.readouterr().out
     m = ORIGIN.findall(out)
     assert m == [str(int(ea.events["t"][0]))], out  # stated once
-    assert main(["detect", str(rec), "--approach", "baseline", "--sampling", "0:0.1",
+    assert main(["detect", str(rec), "--approach", "baseline", "--sampling-s", "0:0.1",
                  "--json"]) == 0
     doc = _strict(capsys.readouterr().out)
     assert doc["origin_us"] == int(m[0]) and doc["episodes"]

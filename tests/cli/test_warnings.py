@@ -21,7 +21,7 @@ def _recording(path, burst_at_us=None, seed=0):
 def test_detect_warns_on_stderr_and_in_its_json(tmp_path, capsys, burst):
     rec = _recording(tmp_path / "rec.npy", burst)
     out = tmp_path / "result.json"
-    assert main(["detect", str(rec), "--approach", "baseline", "--sampling", "0:1",
+    assert main(["detect", str(rec), "--approach", "baseline", "--sampling-s", "0:1",
                  "--out", str(out)]) == 0
     err = capsys.readouterr().err
     doc = json.loads(out.read_text())

@@ -26,7 +26,7 @@ def shapes() -> Path:
 
 def test_detect_shapes_translation_writes_result_windows_and_plot(shapes, tmp_path, capsys):
     out, win, fig = tmp_path / "r.json", tmp_path / "w.csv", tmp_path / "f.png"
-    code = main(["detect", str(shapes), "--approach", "feature", "--sampling", "0:0.005",
+    code = main(["detect", str(shapes), "--approach", "feature", "--sampling-s", "0:0.005",
                  "--out", str(out), "--windows", str(win), "--plot", str(fig)])
     assert code == 0, capsys.readouterr().err
     doc = json.loads(out.read_text())
@@ -63,7 +63,7 @@ def test_detect_bag_with_ft_classifies_the_trial(tmp_path, capsys):
     bag = tmp_path / "trial.bag"
     write_bag(bag, ea.events, ea.geometry, wrench=wrench, wrench_topic="/ft")
     out, fig = tmp_path / "r.json", tmp_path / "f.png"
-    code = main(["detect", str(bag), "--approach", "baseline", "--sampling", "0:0.1",
+    code = main(["detect", str(bag), "--approach", "baseline", "--sampling-s", "0:0.1",
                  "--ft-topic", "/ft", "--out", str(out), "--plot", str(fig)])
     assert code == 0, capsys.readouterr().err
     doc = json.loads(out.read_text())
@@ -72,25 +72,25 @@ def test_detect_bag_with_ft_classifies_the_trial(tmp_path, capsys):
     assert fig.stat().st_size > 10_000
     capsys.readouterr()
     # Without --ft-topic the bag's only WrenchStamped topic is used.
-    assert main(["detect", str(bag), "--approach", "baseline", "--sampling", "0:0.1",
+    assert main(["detect", str(bag), "--approach", "baseline", "--sampling-s", "0:0.1",
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["trial"]["label"] == "TP"
     # A topic that is not there is an error naming it.
-    assert main(["detect", str(bag), "--approach", "baseline", "--sampling", "0:0.1",
+    assert main(["detect", str(bag), "--approach", "baseline", "--sampling-s", "0:0.1",
                  "--ft-topic", "/wrench"]) == 2
     assert "/wrench" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--sampling", "0:0.05"], "ends after the recording"),
-    (["--sampling", "0.03:0.01"], "not an interval"),
-    (["--sampling", "zero:1"], "START:END"),
-    (["--sampling", "0:0.001"], "2 complete window"),
-    (["--sampling", "0:0.005", "--window-us", "500", "--step-us", "300"], "must divide"),
-    (["--sampling", "0:0.005", "--window-us", "0"], "not in the range"),
-    (["--sampling", "0:0.005", "--ft-topic", "/ft"], "needs a ROS bag"),
-    (["--sampling", "0:0.005", "--sbias", "-1"], "sbias"),
-    (["--sampling", "0:0.005", "--preset", "nope"], "preset"),
+    (["--sampling-s", "0:0.05"], "ends after the recording"),
+    (["--sampling-s", "0.03:0.01"], "not an interval"),
+    (["--sampling-s", "zero:1"], "START:END"),
+    (["--sampling-s", "0:0.001"], "2 complete window"),
+    (["--sampling-s", "0:0.005", "--window-us", "500", "--step-us", "300"], "must divide"),
+    (["--sampling-s", "0:0.005", "--window-us", "0"], "not in the range"),
+    (["--sampling-s", "0:0.005", "--ft-topic", "/ft"], "needs a ROS bag"),
+    (["--sampling-s", "0:0.005", "--sbias", "-1"], "sbias"),
+    (["--sampling-s", "0:0.005", "--preset", "nope"], "preset"),
 ])
 def test_bad_input_exits_2_with_a_clear_message(shapes, capsys, args, message):
     approach = "feature" if "--preset" in args else "baseline"
@@ -102,8 +102,8 @@ def test_bad_input_exits_2_with_a_clear_message(shapes, capsys, args, message):
 
 def test_missing_input_and_unknown_approach_exit_2(tmp_path, capsys):
     assert main(["detect", str(tmp_path / "none.txt"), "--approach", "baseline",
-                 "--sampling", "0:1"]) == 2
-    assert main(["detect", str(SHAPES), "--approach", "psychic", "--sampling", "0:1"]) == 2
+                 "--sampling-s", "0:1"]) == 2
+    assert main(["detect", str(SHAPES), "--approach", "psychic", "--sampling-s", "0:1"]) == 2
 
 
 def test_on_unsorted_and_sensor_size_options(shapes, tmp_path, capsys):
@@ -115,7 +115,7 @@ def test_on_unsorted_and_sensor_size_options(shapes, tmp_path, capsys):
     shuffled[[i, i + 1]] = shuffled[[i + 1, i]]
     src = tmp_path / "unsorted.npy"
     np.save(src, shuffled, allow_pickle=False)
-    args = ["--approach", "baseline", "--sampling", "0:0.003", "--json"]
+    args = ["--approach", "baseline", "--sampling-s", "0:0.003", "--json"]
     assert main(["detect", str(src), *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "--on-unsorted drop" in err and "Traceback" not in err
@@ -142,7 +142,26 @@ def test_on_unsorted_and_sensor_size_options(shapes, tmp_path, capsys):
 def test_feature_approach_with_a_detector_without_edges_is_one_error_line(shapes, capsys,
                                                                           detector):
     code = main(["detect", str(shapes), "--approach", "feature", "--detector", detector,
-                 "--sampling", "0:0.005"])
+                 "--sampling-s", "0:0.005"])
     err = capsys.readouterr().err
     assert code == 2
     assert err.startswith("error: ") and "labels no edges" in err and "Traceback" not in err
+
+
+def test_old_sampling_spelling_still_works_and_warns_once(shapes, capsys):
+    """``--sampling`` is the deprecated spelling of ``--sampling-s`` (issue 15 item 13): same
+    result, one warning line; both at once, or neither, is one error line."""
+    base = ["detect", str(shapes), "--approach", "baseline", "--json"]
+    assert main([*base, "--sampling-s", "0:0.005"]) == 0
+    new = capsys.readouterr()
+    assert main([*base, "--sampling", "0:0.005"]) == 0
+    old = capsys.readouterr()
+    assert json.loads(old.out) == json.loads(new.out)
+    assert "warning:" not in new.err
+    lines = [line for line in old.err.splitlines() if line.startswith("warning:")]
+    assert len(lines) == 1 and "--sampling is deprecated" in lines[0] and "--sampling-s" in lines[0]
+    assert main([*base, "--sampling", "0:0.005", "--sampling-s", "0:0.005"]) == 2
+    assert "give --sampling-s only" in capsys.readouterr().err
+    assert main(base) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "--sampling-s" in err and "Traceback" not in err

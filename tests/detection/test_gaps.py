@@ -80,7 +80,7 @@ def test_detect_a_clock_jump(tmp_path, capsys, jump_s):
     t = [k * 100 for k in range(200)] + [jump_s * 10**6, jump_s * 10**6 + 600]
     src, out, win = tmp_path / "jump.txt", tmp_path / "r.json", tmp_path / "w.csv"
     _write_text(src, t)
-    code = main(["detect", str(src), "--approach", "baseline", "--sampling", "0:0.005",
+    code = main(["detect", str(src), "--approach", "baseline", "--sampling-s", "0:0.005",
                  "--out", str(out), "--windows", str(win)])
     assert code == 0, capsys.readouterr().err
     doc = json.loads(out.read_text())

@@ -195,7 +195,7 @@ def test_the_state_limit_is_overridable(monkeypatch):
 
 @pytest.mark.parametrize("argv", [
     ["features", "{src}", "--width", "65535", "--height", "65535"],
-    ["detect", "{src}", "--approach", "feature", "--sampling", "0:0.001", "--width", "65535",
+    ["detect", "{src}", "--approach", "feature", "--sampling-s", "0:0.001", "--width", "65535",
      "--height", "65535"],
 ])
 def test_cli_names_the_sensor_size_and_the_limit(tmp_path, capsys, argv):

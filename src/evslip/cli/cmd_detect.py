@@ -8,7 +8,13 @@ import math
 
 import click
 
-from evslip.cli.checks import WINDOW_US, check_outputs, figure_path, overwrite_option
+from evslip.cli.checks import (
+    WINDOW_US,
+    alias_value,
+    check_outputs,
+    figure_path,
+    overwrite_option,
+)
 from evslip.cli.io_options import (
     dropped_count,
     geometry_options,
@@ -24,13 +30,13 @@ def parse_sampling(text: str) -> tuple[float, float]:
     """``"START:END"`` (seconds from the first event) -> ``(start_s, end_s)``."""
     parts = text.split(":")
     if len(parts) != 2:
-        raise ConfigError(f"--sampling must be START:END in seconds, got {text!r}")
+        raise ConfigError(f"--sampling-s must be START:END in seconds, got {text!r}")
     try:
         start, end = float(parts[0]), float(parts[1])
     except ValueError:
-        raise ConfigError(f"--sampling must be START:END in seconds, got {text!r}") from None
+        raise ConfigError(f"--sampling-s must be START:END in seconds, got {text!r}") from None
     if not (math.isfinite(start) and math.isfinite(end)):
-        raise ConfigError(f"--sampling bounds must be finite, got {text!r}")
+        raise ConfigError(f"--sampling-s bounds must be finite, got {text!r}")
     return start, end
 
 
@@ -68,8 +74,11 @@ def _read_wrench(path: str, fmt: str, topic: str | None):
               help="Window length in microseconds (paper: 500; 10000 for its 10 ms comparison).")
 @click.option("--step-us", type=int, default=None,
               help="Step between window starts (default: the window; must divide it).")
-@click.option("--sampling", required=True, metavar="START:END",
-              help="Motion-free noise-sampling interval, seconds from the first event.")
+@click.option("--sampling-s", "sampling_s", default=None, metavar="START:END",
+              help="Motion-free noise-sampling interval, seconds from the first event "
+                   "(required).")
+@click.option("--sampling", "old_sampling", default=None, metavar="START:END", hidden=True,
+              help="Deprecated spelling of --sampling-s.")
 @click.option("--sbias", type=float, default=0.1, show_default=True, help="Sampling bias S_bias.")
 @click.option("--floor", type=float, default=1.0, show_default=True,
               help="Least noise threshold in events per window (see docs/detection.md).")
@@ -87,13 +96,18 @@ def _read_wrench(path: str, fmt: str, topic: str | None):
 @overwrite_option
 @on_unsorted_option
 @geometry_options
-def detect(input_path, approach, detector, preset, window_us, step_us, sampling, sbias, floor,
+def detect(input_path, approach, detector, preset, window_us, step_us, sampling_s, old_sampling,
+           sbias, floor,
            with_features, ft_topic, out_path, windows_path, plot_path, as_json, overwrite,
            on_unsorted, width, height):
     """Detect incipient and gross slip in the recording IN (any format evslip reads)."""
     from evslip.detection.pipeline import detect as run_detect
     from evslip.io import detect_format, open_events
 
+    sampling = alias_value(sampling_s, old_sampling, "--sampling-s", "--sampling")
+    if sampling is None:
+        raise ConfigError("--sampling-s START:END is required (the motion-free interval, "
+                          "seconds from the first event)")
     start_end = parse_sampling(sampling)
     figure_path(plot_path, "--plot")
     outputs = {"--out": out_path, "--windows": windows_path, "--plot": plot_path}
