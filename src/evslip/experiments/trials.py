@@ -89,15 +89,39 @@ def run_scenario(scenario: str, seed: int, scenario_params: Mapping[str, Any] | 
     return Simulation(sc, seed=seed, noise=noise).run_open_loop()
 
 
-def _downsample(start_us: np.ndarray, series: dict[str, np.ndarray], window_us: int) -> dict:
-    """Merge consecutive windows (sum of counts, any of flags) down to ``SERIES_POINTS``."""
-    n = start_us.size
+def _downsample(start_us: np.ndarray, series: dict[str, np.ndarray], window_us: int, *,
+                step_us: int | None = None, first_us: int | None = None,
+                n_windows: int | None = None) -> dict:
+    """Merge consecutive windows (sum of counts, any of flags) down to ``SERIES_POINTS``.
+
+    Windows are grouped by their index in time (``(start - first_us) // step_us``), so a sparse
+    listing (``evslip detect`` lists no empty window) merges the same spans of time as a dense
+    one; ``n_windows`` is the number of windows stood for (default: up to the last listed one).
+    A last group cut short is left out, as before.
+    """
+    start_us = np.asarray(start_us, dtype=np.int64)
+    step = int(window_us if step_us is None else step_us)
+    if start_us.size == 0:
+        return {"t_s": [], "merge": 1, "window_us": window_us,
+                **{name: [] for name in series}}
+    first = int(start_us[0]) if first_us is None else int(first_us)
+    index = (start_us - first) // step
+    n = int(index[-1]) + 1 if n_windows is None else int(n_windows)
     k = max(1, -(-n // SERIES_POINTS))
-    m = n // k * k
-    out = {"t_s": (start_us[:m:k] * 1e-6).round(6).tolist(), "merge": k, "window_us": window_us}
+    groups = n // k
+    group = index // k
+    keep = group < groups
+    group = group[keep]
+    out = {"t_s": ((first + np.arange(groups, dtype=np.int64) * k * step) * 1e-6)
+           .round(6).tolist(), "merge": k, "window_us": window_us}
     for name, arr in series.items():
-        a = np.asarray(arr)[:m].reshape(-1, k)
-        out[name] = (a.any(axis=1).astype(int) if a.dtype == bool else a.sum(axis=1)).tolist()
+        a = np.asarray(arr)[keep]
+        if a.dtype == bool:
+            merged = np.zeros(groups, dtype=bool)
+            merged[group[a]] = True
+            out[name] = merged.astype(int).tolist()
+        else:
+            out[name] = np.bincount(group, weights=a, minlength=groups).astype(a.dtype).tolist()
     return out
 
 
@@ -266,7 +290,8 @@ def detection_trial(*, seed: int, scenario: str, variants: Sequence[Mapping[str,
             series[v["key"]] = _downsample(w.start_us, {"raw": w.raw, "edge": w.edge,
                                                         "corner": w.corner,
                                                         "slip": protocol_dec.slip},
-                                           int(v["window_us"]))
+                                           int(v["window_us"]), step_us=w.step_us,
+                                           first_us=w.first_start_us, n_windows=w.n_windows)
     out = {
         "scenario": scenario, "scenario_params": dict(scenario_params or {}), "noise": noise,
         "n_events": int(ev.size), "t_first_us": t_first, "t_last_us": t_last,
