@@ -7,6 +7,9 @@ compare against, event for event. See ``docs/features.md`` for the semantics and
 the shortcuts taken here.
 
 Label codes: 0 flat / no feature, 1 edge, 2 corner (:mod:`evslip.features.labels`).
+
+The kernels sit at the bottom of the stage: they import only ``_sync`` (atomics) and
+``layout`` (the constants they share with the detectors), never a detector module.
 """
 
 from __future__ import annotations
@@ -15,8 +18,7 @@ import numpy as np
 from numba import njit
 
 from evslip.features._sync import atomic_cas, atomic_load, atomic_store, cpu_relax
-from evslip.features.circles import NEVER  # noqa: F401  (re-exported for the tests)
-from evslip.features.harris import FIELD_BIAS, GUESS_CELL_SHIFT
+from evslip.features.layout import FIELD_BIAS, GUESS_CELL_SHIFT
 
 
 # --------------------------------------------------------------------------------------------
@@ -544,7 +546,7 @@ def fast_kernel(events, t_prev, sae, width, height, border, off_small, off_large
                 small_max, large_min, large_max, labels):
     """e-FAST on one chunk (checked first, as :func:`harris_kernel`); ``sae`` is the flat
     (2, height, width) SAE of timestamps; ``off_*`` the flat circle offsets
-    (:func:`evslip.features.circles.circle_offsets`). ``labels`` must be zero on entry (only
+    (:func:`evslip.features.layout.circle_offsets`). ``labels`` must be zero on entry (only
     corners are written)."""
     plane = np.uint64(width * height)
     uw = np.uint64(width)

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from evslip.errors import ConfigError
-from evslip.features.circles import NEVER, CircleDetector
+from evslip.features.circles import CircleDetector
+from evslip.features.layout import NEVER
 from evslip.features.fast import _check_arcs
 
 

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from evslip.errors import ConfigError
-from evslip.features.circles import NEVER, CircleDetector
+from evslip.features.circles import CircleDetector
+from evslip.features.layout import NEVER
 
 
 def _check_arcs(cfg, n_small: int = 16, n_large: int = 20) -> None:

@@ -18,14 +18,7 @@ import numpy as np
 from evslip.core import DAVIS240C, SensorGeometry
 from evslip.errors import ConfigError
 from evslip.features.base import FeatureDetector
-from evslip.features.circles import NEVER
-
-#: Cells of the search-start memory of ``harris_kernel``: 2**3 = 8 pixels square.
-GUESS_CELL_SHIFT = 3
-
-#: Bias of one 8-bit field of the packed gradient rows (|gradient| <= 16 * 6 = 96 < 128),
-#: shared with ``harris_kernel``.
-FIELD_BIAS = 128
+from evslip.features.layout import FIELD_BIAS, GUESS_CELL_SHIFT, NEVER
 
 #: Binomial smoothing and derivative taps of the 5x5 Sobel kernel (outer product, max 12).
 SOBEL_SMOOTH = np.array([1, 4, 6, 4, 1], dtype=np.int64)
