@@ -25,7 +25,7 @@ from evslip.core import (
     time_column_us,
 )
 from evslip.errors import ConfigError, EventFormatError, MissingDependencyError
-from evslip.io.open import OrderGuard, check_on_unsorted, geometry_from_options, rechunk
+from evslip.io.common import OrderGuard, check_on_unsorted, geometry_from_options, rechunk
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
 
 # The Rust decoder reports bad bytes as RuntimeError / OSError, but a corrupt flatbuffer can
@@ -229,7 +229,7 @@ class Aedat4Reader(EventStream):
     geometry, width, height:
         Override the sensor size written in the file.
     on_unsorted:
-        ``"error"`` (default) or ``"drop"`` (see :class:`evslip.io.open.OrderGuard`).
+        ``"error"`` (default) or ``"drop"`` (see :class:`evslip.io.common.OrderGuard`).
     """
 
     format_name = "aedat4"

@@ -46,9 +46,12 @@ from evslip.core import (
 from evslip.core.columns import INT64_MAX, INT64_MIN
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io.atomic import Output, close_h5, drop_h5, is_full
-from evslip.io.numpy_io import _ALIASES, _convert, _reader_options, column_error
-from evslip.io.open import (
+from evslip.io.common import (
+    COLUMN_ALIASES,
     OrderGuard,
+    array_reader_options,
+    column_error,
+    convert_columns,
     scan_geometry,
 )
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
@@ -94,7 +97,7 @@ class Hdf5Reader(EventStream):
         Read only events with ``t_start_us <= t < t_end_us`` (uses the time index when the
         file has one, else a binary search on ``t``).
     on_unsorted:
-        ``"error"`` (default) or ``"drop"`` (see :class:`evslip.io.open.OrderGuard`).
+        ``"error"`` (default) or ``"drop"`` (see :class:`evslip.io.common.OrderGuard`).
     """
 
     format_name = "hdf5"
@@ -105,7 +108,7 @@ class Hdf5Reader(EventStream):
                  t_start_us: int | None = None, t_end_us: int | None = None,
                  on_unsorted: str = "error") -> None:
         super().__init__(path, chunk_size=chunk_size)
-        self.time_unit, self.on_unsorted, self._geometry = _reader_options(
+        self.time_unit, self.on_unsorted, self._geometry = array_reader_options(
             time_unit, on_unsorted, geometry, width, height)
         self._scanned: SensorGeometry | None = None
         self.dropped = 0
@@ -285,7 +288,7 @@ class Hdf5Reader(EventStream):
     def _split_columns(group: h5py.Group) -> dict[str, h5py.Dataset] | None:
         lower = {k.lower(): k for k in group.keys() if isinstance(group.get(k), h5py.Dataset)}
         cols = {}
-        for role, aliases in _ALIASES.items():
+        for role, aliases in COLUMN_ALIASES.items():
             name = next((lower[a] for a in aliases if a in lower), None)
             if name is None:
                 return None
@@ -295,7 +298,7 @@ class Hdf5Reader(EventStream):
     def _compound_names(self, ds: h5py.Dataset) -> dict[str, str]:
         lower = {n.lower(): n for n in ds.dtype.names}
         out = {}
-        for role, aliases in _ALIASES.items():
+        for role, aliases in COLUMN_ALIASES.items():
             name = next((lower[a] for a in aliases if a in lower), None)
             if name is None:
                 raise EventFormatError(f"compound dataset {ds.name} has fields {ds.dtype.names}, "
@@ -331,7 +334,7 @@ class Hdf5Reader(EventStream):
             return out
         # the evslip layout in other dtypes is microseconds; others' layouts may say a unit
         evslip = self.layout == "evslip"
-        events = _convert(t, x, y, p, None if evslip else self.time_unit, self.path, i,
+        events = convert_columns(t, x, y, p, None if evslip else self.time_unit, self.path, i,
                           self._labels, unit_hint=not evslip)
         if self._t_offset:
             tt = events["t"]

@@ -27,34 +27,24 @@ import numpy as np
 
 from evslip.core import (
     EVENT_DTYPE,
-    ColumnError,
     SensorGeometry,
     column_dtype_problem,
-    coordinate_column,
     geometry_from_values,
-    polarity_column,
-    time_column_us,
 )
 from evslip.errors import ConfigError, EventFormatError
-from evslip.io.open import (
+from evslip.io.common import (
+    COLUMN_ALIASES,
     OrderGuard,
+    array_reader_options,
     cannot_create,
-    check_on_unsorted,
     commit_part,
-    geometry_from_options,
+    convert_columns,
     open_part,
     remove_part,
     scan_geometry,
 )
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
 
-_ALIASES = {
-    "t": ("t", "ts", "timestamp", "timestamps", "time"),
-    "x": ("x",),
-    "y": ("y",),
-    "p": ("p", "pol", "polarity", "on"),
-}
-_UNIT_SCALE = {"s": 1e6, "ms": 1e3, "us": 1.0, "ns": 1e-3}  # the accepted time_unit values
 _MAGIC = b"\x93NUMPY"
 
 
@@ -72,7 +62,7 @@ class _Layout:
                 raise EventFormatError(f"{what}: a structured event array must be 1-D, got shape "
                                        f"{shape}", path=path)
             lower = {n.lower(): n for n in dtype.names}
-            for role, aliases in _ALIASES.items():
+            for role, aliases in COLUMN_ALIASES.items():
                 name = next((lower[a] for a in aliases if a in lower), None)
                 if name is None:
                     raise EventFormatError(f"{what} has fields {dtype.names}, none of them is "
@@ -101,59 +91,13 @@ class _Layout:
         return block[key] if isinstance(key, str) else block[:, key]
 
 
-def _convert(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, time_unit: str | None,
-             path: str, first: int, labels: dict[str, str] | None = None, *,
-             unit_hint: bool = True) -> np.ndarray:
-    """Turn four columns into an EVENT_DTYPE array with the checks of :mod:`evslip.core.columns`
-    (dtype kind, integral, in range, finite: never a bare cast). ``first`` is the index of the
-    first event in the file; ``labels`` name each column in the errors (``"dataset /events/x"``);
-    ``unit_hint``: a fractional time without a unit suggests the ``time_unit`` option."""
-    out = np.empty(t.shape[0], dtype=EVENT_DTYPE)
-    for role, col in (("t", t), ("x", x), ("y", y), ("p", p)):
-        try:
-            if role == "t":
-                out["t"] = time_column_us(col, time_unit)
-            elif role == "p":
-                out["p"] = polarity_column(col)
-            else:
-                out[role] = coordinate_column(col, role)
-        except ColumnError as exc:
-            if role == "t" and time_unit is None and unit_hint and "integral" in exc.reason:
-                exc = ColumnError(exc.reason + "; say their unit with time_unit='s' (or 'ms', "
-                                  "'us', 'ns')", exc.index)
-            raise column_error(exc, role, path, first, labels) from None
-    return out
-
-
-def column_error(exc: ColumnError, role: str, path: str, first: int = 0,
-                 labels: dict[str, str] | None = None, offset: int | None = None
-                 ) -> EventFormatError:
-    """The EventFormatError of a refused column: the file, the column, the event index."""
-    label = (labels or {}).get(role, f"the {role} column")
-    if exc.index is None:
-        return EventFormatError(f"{label} {exc.reason}", path=path, offset=offset)
-    return EventFormatError(f"{label}: event {first + exc.index}: {exc.reason}", path=path,
-                            offset=offset)
-
-
-def _reader_options(time_unit: str | None, on_unsorted: str, geometry: SensorGeometry | None,
-                    width: int | None, height: int | None
-                    ) -> tuple[str | None, str, SensorGeometry | None]:
-    """Check the options the array readers share (``.npy`` / ``.npz`` and HDF5): returns
-    ``(time_unit, on_unsorted, geometry)``, the geometry None when the file must tell it."""
-    if time_unit is not None and time_unit not in _UNIT_SCALE:
-        raise ConfigError(f"time_unit={time_unit!r} is not one of {', '.join(_UNIT_SCALE)}")
-    return time_unit, check_on_unsorted(on_unsorted), geometry_from_options(geometry, width,
-                                                                             height)
-
-
 class _ArrayReader(EventStream):
     """Shared logic: blocks of a (possibly memory-mapped) array -> checked event chunks."""
 
     def __init__(self, path: str | os.PathLike[str], *, chunk_size: int, geometry, width, height,
                  time_unit, on_unsorted) -> None:
         super().__init__(path, chunk_size=chunk_size)
-        self.time_unit, self.on_unsorted, self._geometry = _reader_options(
+        self.time_unit, self.on_unsorted, self._geometry = array_reader_options(
             time_unit, on_unsorted, geometry, width, height)
         self._scanned: SensorGeometry | None = None
         self.dropped = 0
@@ -162,7 +106,7 @@ class _ArrayReader(EventStream):
     def _events(self) -> Iterator[np.ndarray]:
         first = 0
         for t, x, y, p in self._blocks():
-            chunk = _convert(t, x, y, p, self.time_unit, self.path, first, self._labels)
+            chunk = convert_columns(t, x, y, p, self.time_unit, self.path, first, self._labels)
             first += chunk.shape[0]
             yield chunk
 
@@ -311,7 +255,7 @@ class NpzReader(_ArrayReader):
             raise EventFormatError(f"corrupt .npz archive ({type(exc).__name__}: {exc})",
                                    path=self.path) from None
         lower = {k.lower(): k for k in names}
-        split = {r: next((lower[a] for a in _ALIASES[r] if a in lower), None) for r in "txyp"}
+        split = {r: next((lower[a] for a in COLUMN_ALIASES[r] if a in lower), None) for r in "txyp"}
         if key is None and all(split.values()):
             self._split = {r: split[r] for r in "txyp"}
             lengths = {headers[k][1] for k in self._split.values()}

@@ -6,14 +6,15 @@ at the extension where the magic is shared (a ``%`` header is Prophesee RAW or D
 not a guess. Options after the path are forwarded to the reader; an option the reader does not
 know is a :class:`~evslip.errors.ConfigError` naming the options it does know.
 
-This module also holds the small policies every reader of this package shares: the standard
-sensor sizes, the geometry options and the ``on_unsorted`` state object.
+This module is the top of :mod:`evslip.io`, the registry: it imports the formats (lazily, so that
+opening a text file never imports h5py), and no format imports it. What the formats share (the
+standard sensor sizes, the geometry options, the ``on_unsorted`` policy, a writer's temporary
+file) is in :mod:`evslip.io.common`, at the bottom.
 """
 
 from __future__ import annotations
 
 import inspect
-import io
 import os
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -21,24 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from evslip.core import DAVIS240C, DAVIS346, EVENT_DTYPE, EventArray, SensorGeometry, check_events
+from evslip.core import EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io import atomic as _atomic
+from evslip.io.common import ON_UNSORTED, check_target, checked_chunks
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
 
 #: Format names returned by :func:`detect_format`.
 FORMATS = ("text", "npy", "npz", "hdf5", "rosbag1", "rosbag2", "raw", "dat", "aedat4")
-
-#: Sensors tried, smallest first, when a text file does not say its size (see ``docs/formats.md``).
-STANDARD_SENSORS: tuple[tuple[str, SensorGeometry], ...] = (
-    ("DAVIS240C", DAVIS240C),
-    ("DAVIS346", DAVIS346),
-    ("VGA 640x480 (DVXplorer, Prophesee Gen3)", SensorGeometry(640, 480)),
-    ("HD 1280x720 (Prophesee IMX636)", SensorGeometry(1280, 720)),
-)
-
-#: Accepted values of the ``on_unsorted`` option of every reader of this package.
-ON_UNSORTED = ("error", "drop")
 
 _MAGIC = (
     (b"#ROSBAG V2.0", "rosbag1"),
@@ -328,143 +319,6 @@ def _call_with_options(func: Callable[..., Any], name: str, *args: Any, **option
     return func(*args, **options)
 
 
-# --------------------------------------------------------------------------- shared policies
-def geometry_from_options(geometry: SensorGeometry | None, width: int | None,
-                          height: int | None) -> SensorGeometry | None:
-    """The geometry asked for by the ``geometry`` or ``width``/``height`` options, if any."""
-    if geometry is not None:
-        if width is not None or height is not None:
-            raise ConfigError("give either geometry= or width=/height=, not both")
-        if not isinstance(geometry, SensorGeometry):
-            raise ConfigError(f"geometry must be a SensorGeometry, got {type(geometry).__name__}")
-        return geometry
-    if width is None and height is None:
-        return None
-    if width is None or height is None:
-        raise ConfigError("width= and height= go together")
-    try:
-        return SensorGeometry(width, height)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def smallest_standard_sensor(max_x: int, max_y: int) -> SensorGeometry:
-    """The smallest of :data:`STANDARD_SENSORS` holding pixel ``(max_x, max_y)``, else the exact
-    bounding size ``(max_x + 1, max_y + 1)``."""
-    for _, geometry in STANDARD_SENSORS:
-        if max_x < geometry.width and max_y < geometry.height:
-            return geometry
-    return SensorGeometry(int(max_x) + 1, int(max_y) + 1)
-
-
-def scan_geometry(chunks) -> SensorGeometry:
-    """:func:`smallest_standard_sensor` of the largest ``x`` and ``y`` in ``chunks`` (one pass)."""
-    max_x = max_y = 0
-    for chunk in chunks:
-        if chunk.shape[0]:
-            max_x = max(max_x, int(chunk["x"].max()))
-            max_y = max(max_y, int(chunk["y"].max()))
-    return smallest_standard_sensor(max_x, max_y)
-
-
-def check_on_unsorted(value: str) -> str:
-    if value not in ON_UNSORTED:
-        raise ConfigError(f"on_unsorted={value!r} is not one of {', '.join(ON_UNSORTED)}")
-    return value
-
-
-class OrderGuard:
-    """State kept across chunks to enforce the ``on_unsorted`` policy and the sensor bounds.
-
-    ``"error"`` (default) raises :class:`EventFormatError` at the first event whose ``t`` is
-    smaller than the one before it, naming its global index (and its byte offset when the
-    caller gives the byte layout). ``"drop"`` removes every event older than the newest event
-    kept so far and counts them in :attr:`dropped`; the result does not depend on chunking.
-    """
-
-    def __init__(self, path: str, geometry: SensorGeometry, on_unsorted: str = "error", *,
-                 byte_offset: int | None = None, itemsize: int | None = None) -> None:
-        self.path = path
-        self.geometry = geometry
-        self.on_unsorted = check_on_unsorted(on_unsorted)
-        self.last_t: int | None = None
-        self.index = 0  # global index (in the file) of the next event
-        self.dropped = 0
-        self._byte_offset = byte_offset
-        self._itemsize = itemsize
-
-    def _offset(self, i: int) -> int | None:
-        if self._byte_offset is None or self._itemsize is None:
-            return None
-        return self._byte_offset + i * self._itemsize
-
-    def __call__(self, chunk: np.ndarray) -> np.ndarray:
-        """Check (and, for ``"drop"``, filter) one chunk; returns the events to yield."""
-        n = chunk.shape[0]
-        if n == 0:
-            return chunk
-        t = chunk["t"]
-        first = self.index
-        self.index += n
-        if self.on_unsorted == "error":
-            i = None
-            if self.last_t is not None and int(t[0]) < self.last_t:
-                i, before = 0, self.last_t
-            elif n > 1:
-                bad = np.flatnonzero(t[1:] < t[:-1])
-                if bad.size:
-                    i = int(bad[0]) + 1
-                    before = int(t[i - 1])
-            if i is not None:
-                raise EventFormatError(
-                    f"timestamps are not sorted: event {first + i} has t={int(t[i])} us after "
-                    f"t={before} us (open with on_unsorted='drop' to drop such events; "
-                    "CLI: --on-unsorted drop)",
-                    path=self.path, offset=self._offset(first + i))
-        else:
-            running = np.maximum.accumulate(t)
-            if self.last_t is not None:
-                running = np.maximum(running, self.last_t)
-            keep = t >= running
-            if not keep.all():
-                self.dropped += int(n - np.count_nonzero(keep))
-                chunk = chunk[keep]
-                if chunk.shape[0] == 0:
-                    self.last_t = int(running[-1])
-                    return chunk
-            t = chunk["t"]
-        x, y = chunk["x"], chunk["y"]
-        outside = ()
-        if int(x.max()) >= self.geometry.width or int(y.max()) >= self.geometry.height:
-            outside = np.flatnonzero((x >= self.geometry.width) | (y >= self.geometry.height))
-        if len(outside):
-            i = int(outside[0])
-            where = f"event {first + i}" if self.on_unsorted == "error" else "an event"
-            raise EventFormatError(
-                f"{where} at (x={int(chunk['x'][i])}, y={int(chunk['y'][i])}) is outside the "
-                f"{self.geometry} sensor", path=self.path,
-                offset=self._offset(first + i) if self.on_unsorted == "error" else None)
-        self.last_t = int(t[-1])
-        return chunk
-
-
-def rechunk(chunks: Iterable[np.ndarray], chunk_size: int) -> Iterator[np.ndarray]:
-    """Re-cut a sequence of arrays into pieces of exactly ``chunk_size`` (the last may be shorter)."""
-    pending: list[np.ndarray] = []
-    have = 0
-    for chunk in chunks:
-        while chunk.shape[0]:
-            take = min(chunk_size - have, chunk.shape[0])
-            pending.append(chunk[:take])
-            have += take
-            chunk = chunk[take:]
-            if have == chunk_size:
-                yield pending[0] if len(pending) == 1 else np.concatenate(pending)
-                pending, have = [], 0
-    if have:
-        yield pending[0] if len(pending) == 1 else np.concatenate(pending)
-
-
 # --------------------------------------------------------------------------- writing
 def _source(events: Any, geometry: SensorGeometry | None
             ) -> tuple[Iterator[np.ndarray], SensorGeometry | None, dict[str, Any]]:
@@ -479,99 +333,6 @@ def _source(events: Any, geometry: SensorGeometry | None
         return iter(events), geometry, {}
     raise ConfigError("write_events takes an EventArray, an EventStream, an event array or an "
                       f"iterable of event arrays, got {type(events).__name__}")
-
-
-def checked_chunks(chunks: Iterable[np.ndarray], geometry: SensorGeometry | None,
-                   path: str, *, caller: str = "write_events") -> Iterator[np.ndarray]:
-    """Validate chunks on their way to a writer: dtype, global sort order, sensor bounds.
-
-    Empty chunks are skipped; ``caller`` names the function in the dtype error. A Ctrl-C
-    deferred by :func:`evslip.io.atomic.deferred_interrupts` is raised here, between chunks."""
-    last_t: int | None = None
-    index = 0
-    for chunk in chunks:
-        _atomic.check_interrupt()
-        if not isinstance(chunk, np.ndarray) or chunk.dtype != EVENT_DTYPE:
-            raise ConfigError(f"{caller}: chunks must be arrays of {EVENT_DTYPE}, got "
-                              f"{getattr(chunk, 'dtype', type(chunk).__name__)}")
-        if chunk.shape[0] == 0:
-            continue
-        problem = check_events(chunk, geometry)
-        if problem is None and last_t is not None and int(chunk["t"][0]) < last_t:
-            problem = (f"timestamps are not sorted: event {index} has t={int(chunk['t'][0])} "
-                       f"us after t={last_t} us")
-        if problem is not None:
-            raise ConfigError(f"cannot write {path}: events from index {index} on: {problem}")
-        index += chunk.shape[0]
-        last_t = int(chunk["t"][-1])
-        yield chunk
-
-
-def cannot_create(target: str, exc: OSError) -> ConfigError:
-    """The error of a writer that cannot create its temporary file next to ``target``: it
-    names ``target``, the path the caller asked for, not the temporary one."""
-    return ConfigError(f"cannot create {target}: {os.strerror(exc.errno) if exc.errno else exc}")
-
-
-def check_target(target: str) -> None:
-    """Refuse a target that exists and is not a regular file or a folder (a device such as
-    /dev/null, a FIFO, a socket) or is a symbolic link, without opening it: see
-    :func:`evslip.io.atomic.check_target`. A folder is left to the format (a ROS 2 bag is one)."""
-    _atomic.check_target(target, kind="any")
-
-
-class PartFile(io.BufferedWriter):
-    """The binary file a writer writes (from :func:`open_part`): a new file in a private folder
-    next to the target (:class:`evslip.io.atomic.Output`), renamed to the target by
-    :func:`commit_part` once complete. Leaving its ``with`` block on a full disk raises one
-    :class:`ConfigError` naming the target."""
-
-    output: _atomic.Output
-
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        try:
-            super().__exit__(exc_type, exc, tb)  # closes (flushes) the file
-        except OSError as err:
-            if exc_type is None:
-                raise self.output.error(err) from None
-        if exc_type is not None and _atomic.is_full(exc):
-            raise self.output.error(exc) from None
-
-
-def open_part(target: str) -> PartFile:
-    """Open a writer's temporary file for ``target`` (checked by :func:`check_target` first):
-    :func:`commit_part` renames it to ``target`` once complete and :func:`remove_part` drops
-    it after a failure, so that a failed write never leaves a truncated ``target``. The
-    temporary is a new file in a new private folder (no input can be it); nothing else is
-    opened, truncated or removed."""
-    out = _atomic.Output(target, kind="file")
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
-    try:
-        fd = os.open(out.path, flags, 0o666)
-    except OSError as exc:
-        out.discard()
-        raise cannot_create(target, exc) from None
-    f = PartFile(io.FileIO(fd, "wb"))
-    f.output = out
-    return f
-
-
-def commit_part(part: PartFile) -> None:
-    """Close ``part`` (from :func:`open_part`), sync it and rename it to its target."""
-    if not part.closed:
-        with part:
-            pass
-    part.output.commit()
-
-
-def remove_part(part: PartFile) -> None:
-    """Drop a writer's temporary file (from :func:`open_part`) after a failure; nothing once
-    it was committed (idempotent)."""
-    try:
-        part.close()
-    except OSError:
-        pass
-    part.output.discard()
 
 
 def write_format(path: str | os.PathLike[str], fmt: str | None) -> str:

@@ -49,6 +49,7 @@ from evslip.core import EVENT_DTYPE, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io.codecs import ChunkFiller, check_on_unsorted, make_decoder, order_and_bounds
 from evslip.io.codecs import _kernels as K
+from evslip.io.common import geometry_from_options
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
 
 #: Words read from a RAW file per decoding step (bounds memory with the decoder's buffer).
@@ -167,8 +168,6 @@ class RawEventStream(EventStream):
                  geometry: SensorGeometry | None = None, width: int | None = None,
                  height: int | None = None, on_unsorted: str = "error",
                  decoder: str = "auto") -> None:
-        from evslip.io.open import geometry_from_options
-
         super().__init__(path, chunk_size=chunk_size)
         forced = geometry_from_options(geometry, width, height)
         self._on_unsorted = on_unsorted
@@ -357,8 +356,6 @@ class DatEventStream(EventStream):
     def __init__(self, path: str | os.PathLike[str], *, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  geometry: SensorGeometry | None = None, width: int | None = None,
                  height: int | None = None, on_unsorted: str = "error") -> None:
-        from evslip.io.open import geometry_from_options
-
         super().__init__(path, chunk_size=chunk_size)
         forced = geometry_from_options(geometry, width, height)
         self._drop = check_on_unsorted(on_unsorted)

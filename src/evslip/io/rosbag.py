@@ -44,6 +44,7 @@ from evslip.core import EVENT_DTYPE, MAX_SENSOR_SIZE, SensorGeometry
 from evslip.errors import EventFormatError, EvslipError
 from evslip.io.codecs import ChunkFiller, check_on_unsorted, make_decoder, order_and_bounds
 from evslip.io.codecs import _kernels as K
+from evslip.io.common import geometry_from_options, rechunk
 from evslip.io.stream import DEFAULT_CHUNK_SIZE, EventStream
 
 
@@ -492,8 +493,6 @@ class BagEventStream(EventStream):
                  chunk_size: int = DEFAULT_CHUNK_SIZE, geometry: SensorGeometry | None = None,
                  width: int | None = None, height: int | None = None,
                  on_unsorted: str = "error", fast: bool = True) -> None:
-        from evslip.io.open import geometry_from_options
-
         super().__init__(path, chunk_size=chunk_size)
         self._forced_geometry = geometry_from_options(geometry, width, height)
         self._on_unsorted = on_unsorted
@@ -570,8 +569,6 @@ class BagEventStream(EventStream):
                                    path=self.path, message_index=index) from None
 
     def _chunks(self) -> Iterator[np.ndarray]:
-        from evslip.io.open import rechunk
-
         if self.msgtype == DVS_EVENT_ARRAY and self.fast:
             chunks = self._dvs_fast_chunks()
         elif self.msgtype == EVENT_PACKET:

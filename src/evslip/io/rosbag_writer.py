@@ -29,7 +29,7 @@ import numpy as np
 from evslip.core import SensorGeometry
 from evslip.errors import ConfigError
 from evslip.io.atomic import Output, is_full
-from evslip.io.open import checked_chunks
+from evslip.io.common import checked_chunks
 from evslip.io.rosbag import DVS_EVENT_ARRAY, WRENCH_STAMPED, typestore
 
 #: Default upper bound of events per EventArray message.

@@ -30,7 +30,7 @@ import numpy as np
 from evslip.core import EVENT_DTYPE, MAX_COORD, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io import _kernels as K
-from evslip.io.open import (
+from evslip.io.common import (
     check_on_unsorted,
     commit_part,
     geometry_from_options,

@@ -38,6 +38,7 @@ import numpy as np
 from evslip.core import EVENT_DTYPE, SensorGeometry, empty_events
 from evslip.errors import EventFormatError
 from evslip.io.codecs import _kernels as K
+from evslip.io.common import check_on_unsorted as _check_on_unsorted
 
 #: Encodings :func:`make_decoder` knows.
 ENCODINGS = ("evt3", "evt2", "libcaer_cmp", "libcaer")
@@ -55,9 +56,7 @@ _ERRORS = {
 
 def check_on_unsorted(value: str) -> bool:
     """``True`` for ``on_unsorted="drop"``, ``False`` for ``"error"``; anything else is a ConfigError."""
-    from evslip.io.open import check_on_unsorted as _check
-
-    return _check(value) == "drop"
+    return _check_on_unsorted(value) == "drop"
 
 
 class PacketDecoder:
