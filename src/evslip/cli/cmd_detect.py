@@ -115,15 +115,18 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling_
     options = reader_options(on_unsorted, width, height)
     # The F/T series first: a missing topic is reported before the (longer) event decoding.
     wrench = _read_wrench(input_path, detect_format(input_path), ft_topic)
+    # Streamed chunk by chunk (memory bounded by a chunk and the per-window results). The
+    # figure's edge/corner panels are drawn when the result holds labels (evslip.viz), so
+    # --plot keeps them: 1 byte per event.
     with open_events(input_path, **options) as stream:
-        events = stream.read_all()
+        result = run_detect(stream, approach=approach, detector=detector, preset=preset,
+                            window_us=window_us, step_us=step_us, sampling=start_end,
+                            sbias=sbias, floor=floor, with_features=with_features,
+                            wrench=wrench, keep_labels=plot_path is not None)
         dropped = dropped_count(stream) if on_unsorted == "drop" else None
     if on_unsorted == "drop":
         click.echo(f"note: dropped {'an unknown number of' if dropped is None else f'{dropped:,}'} "
                    "unsorted events (--on-unsorted drop)", err=True)
-    result = run_detect(events, approach=approach, detector=detector, preset=preset,
-                        window_us=window_us, step_us=step_us, sampling=start_end, sbias=sbias,
-                        floor=floor, with_features=with_features, wrench=wrench)
     doc = result.to_json()
     for warning in result.warnings:  # also in the JSON ("warnings", "sampling.quiet")
         click.echo(f"warning: {warning}", err=True)
@@ -133,41 +136,17 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling_
             with open(part["--out"], "x", encoding="utf-8") as fh:
                 json.dump(doc, fh, indent=2)
         if windows_path:
-            d = result.decisions
-            result.windows.write_csv(part["--windows"], {
-                "slip": d.slip.astype(int), "s_raw": d.s_raw, "s_edge": d.s_edge,
-                "s_corner": d.s_corner})
+            result.write_windows(part["--windows"])
         if plot_path:
-            from evslip.viz.slip_figure import plot_detection
+            from evslip.viz.slip_figure import plot_detection  # matplotlib only when plotting
 
             plot_detection(result, part["--plot"])
     if as_json:
         click.echo(json.dumps(doc, indent=2))
         return
-    th = result.thresholds
-    click.echo(f"{input_path}: {result.n_events} events, {result.windows.n_windows} windows of "
-               f"{result.window_us} us, approach {approach}"
-               + (f" ({result.detector})" if result.detector else ""))
     # One convention for printed times (docs/detection.md): seconds from the first event, whose
-    # absolute time is said once here; the JSON keeps absolute microseconds.
-    t0 = result.origin_us
-    click.echo(f"times from the first event at t0 = {t0} us")
-    click.echo(f"sampling {start_end[0]:g}:{start_end[1]:g} s -> thresholds "
-               f"raw {th.raw:g}, edge {th.edge:g}, corner {th.corner:g} (S_bias {th.sbias:g}, "
-               f"floor {th.floor:g})")
-    click.echo(f"{len(result.episodes)} slip episode(s), "
-               f"{int(result.decisions.slip.sum())} slip window(s)")
-    for ep in result.episodes[:10]:
-        click.echo(f"  {(ep.start_us - t0) * 1e-6:.6f} s  "
-                   f"{ep.n_windows} window(s)  incipient raw {ep.incipient_raw} "
-                   f"edge {ep.incipient_edge} corner {ep.incipient_corner}")
-    if len(result.episodes) > 10:
-        click.echo(f"  ... {len(result.episodes) - 10} more")
-    if result.trial is not None:
-        lat = result.trial.latency_us
-        onsets = ", ".join(f"{(int(o) - t0) * 1e-6:.6f} s" for o in result.force.onsets_us)
-        click.echo(f"F/T onset(s) {onsets or 'none'}: trial {result.trial.label}"
-                   + (f", latency {lat} us" if lat is not None else ""))
+    # absolute time is said once; the JSON keeps absolute microseconds.
+    click.echo(result.summary(input_path))
 
 
 COMMANDS = [detect]
