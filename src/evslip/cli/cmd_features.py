@@ -1,11 +1,14 @@
-"""``evslip features``: label every event of a recording as flat / edge / corner (streaming)."""
+"""``evslip features``: label every event of a recording as flat / edge / corner (streaming:
+memory is one chunk's, with or without ``--out``)."""
 
 from __future__ import annotations
 
+import functools
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import click
 import numpy as np
@@ -19,47 +22,92 @@ from evslip.cli.io_options import (
 )
 from evslip.core import SensorGeometry
 from evslip.errors import ConfigError
-from evslip.features import DETECTORS, count_labels, make_detector
+from evslip.features import DETECTORS, LABEL_NAMES, count_labels, make_detector
 from evslip.io import DEFAULT_CHUNK_SIZE, open_events
-from evslip.io.atomic import atomic_path
+from evslip.io.atomic import atomic_path, check_interrupt, deferred_interrupts
 
 _PRESETS = sorted({name for _, presets, _ in DETECTORS.values() for name in presets})
 
 
+class LabelsFile:
+    """int8 labels appended to an open ``.npy`` file as they are produced: what ``np.save``
+    of the whole array writes, without holding it.
+
+    The header is written first for 0 labels and rewritten with the count by :meth:`finish`.
+    numpy pads a version 1.0 header to a multiple of 64 bytes (128 here for any count below
+    10**19), so the rewritten header has the same length and the data stays where it is; a
+    header that would not fit is refused rather than written over the data.
+    """
+
+    _DESCR = np.lib.format.dtype_to_descr(np.dtype(np.int8))
+
+    def __init__(self, fh: BinaryIO) -> None:
+        self._fh = fh
+        self.n_labels = 0
+        self._header_bytes = self._write_header(0)
+
+    def _write_header(self, n: int) -> int:
+        self._fh.seek(0)
+        np.lib.format.write_array_header_1_0(
+            self._fh, {"descr": self._DESCR, "fortran_order": False, "shape": (n,)})
+        return self._fh.tell()
+
+    def append(self, labels: np.ndarray) -> None:
+        """Write a chunk's labels after the previous ones."""
+        self._fh.write(np.ascontiguousarray(labels, dtype=np.int8).tobytes())
+        self.n_labels += int(labels.shape[0])
+
+    def finish(self) -> None:
+        """Rewrite the header with the number of labels written."""
+        end = self._fh.tell()
+        if self._write_header(self.n_labels) != self._header_bytes:  # never below 10**19
+            raise ConfigError(f"{self.n_labels} labels do not fit the .npy header written")
+        self._fh.seek(end)
+
+
 def label_recording(path: str, *, detector: str, preset: str | None, chunk_size: int,
                     topic: str | None = None, on_unsorted: str = "error",
-                    geometry: SensorGeometry | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-    """Run a detector over a recording chunk by chunk; the labels and a summary dict.
+                    geometry: SensorGeometry | None = None,
+                    on_labels: Callable[[np.ndarray], None] | None = None) -> dict[str, Any]:
+    """Run a detector over a recording chunk by chunk; a summary dict.
 
-    ``on_unsorted`` and ``geometry`` go to the reader; with ``on_unsorted="drop"`` the labels
-    are those of the events kept and the summary counts the dropped ones in ``dropped``.
+    Only the counts are kept: each chunk's labels go to ``on_labels`` (e.g.
+    :meth:`LabelsFile.append`) and are let go, so memory is one chunk's whatever the
+    recording's length. A Ctrl-C inside :func:`~evslip.io.atomic.deferred_interrupts` is
+    taken between chunks. ``on_unsorted`` and ``geometry`` go to the reader; with
+    ``on_unsorted="drop"`` the labels are those of the events kept and the summary counts the
+    dropped ones in ``dropped``.
     """
     options: dict[str, Any] = {} if topic is None else {"topic": topic}
     if geometry is not None:
         options["geometry"] = geometry
     if on_unsorted != "error":
         options["on_unsorted"] = on_unsorted
+    counts = dict.fromkeys(LABEL_NAMES, 0)
+    n = 0
     with open_events(path, chunk_size=chunk_size, **options) as stream:
         det = make_detector(detector, preset=preset, geometry=stream.geometry)
-        parts = []
         busy = 0.0
         t0 = t1 = None
         for chunk in stream:
+            check_interrupt()
             if chunk.shape[0] == 0:
                 continue
             start = time.perf_counter()
             labels, _ = det.process(chunk)
             busy += time.perf_counter() - start
-            parts.append(labels)
+            for name, k in count_labels(labels).items():
+                counts[name] += k
+            n += int(labels.shape[0])
+            if on_labels is not None:
+                on_labels(labels)
             t0 = int(chunk["t"][0]) if t0 is None else t0
             t1 = int(chunk["t"][-1])
         dropped = dropped_count(stream) if on_unsorted == "drop" else None
-    labels = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int8)
     duration_us = 0 if t0 is None else t1 - t0
-    n = int(labels.shape[0])
     summary: dict[str, Any] = {
         "events": n,
-        **count_labels(labels),
+        **counts,
         "detector": detector,
         "preset": preset if preset is not None else DETECTORS[detector][2],
         "duration_us": duration_us,
@@ -70,7 +118,7 @@ def label_recording(path: str, *, detector: str, preset: str | None, chunk_size:
     }
     if on_unsorted == "drop":
         summary["dropped"] = dropped
-    return labels, summary
+    return summary
 
 
 @click.command("features")
@@ -98,13 +146,20 @@ def features(path: str, detector: str, preset: str | None, out: str | None, topi
         raise ConfigError(f"--out must be a .npy file, got {out}")
     check_outputs({"--out": out}, inputs={"PATH": path}, overwrite=overwrite)
     options = reader_options(on_unsorted, width, height)
-    labels, summary = label_recording(path, detector=detector, preset=preset,
-                                      chunk_size=chunk_size, topic=topic, on_unsorted=on_unsorted,
-                                      geometry=options.get("geometry"))
-    if out is not None:
-        with atomic_path(out) as part:  # written aside, renamed when complete
-            np.save(part, labels, allow_pickle=False)
-        summary["out"] = out
+    run = functools.partial(label_recording, path, detector=detector, preset=preset,
+                            chunk_size=chunk_size, topic=topic, on_unsorted=on_unsorted,
+                            geometry=options.get("geometry"))
+    # Ctrl-C is taken between chunks; the labels are written as they are produced, aside, and
+    # renamed into place once complete (an error or Ctrl-C leaves no file)
+    with deferred_interrupts():
+        if out is None:
+            summary = run()
+        else:
+            with atomic_path(out) as part, open(part, "xb") as fh:
+                writer = LabelsFile(fh)
+                summary = run(on_labels=writer.append)
+                writer.finish()
+            summary["out"] = out
     if as_json:
         click.echo(json.dumps(summary))
         return
