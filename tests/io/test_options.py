@@ -13,8 +13,8 @@ import pytest
 
 from evslip.core import EVENT_DTYPE, SensorGeometry
 from evslip.errors import ConfigError
-from evslip.io import read_events, write_events
 from evslip.io import open as io_open
+from evslip.io import read_events, write_events
 
 # Values no option of any reader or writer accepts (each option also gets its own bad values).
 _JUNK = ["zz", 5, -1, 99, 1.5, True, None, [1, 2], object(), "gzip", "txyp", SensorGeometry(1, 1)]
@@ -28,7 +28,7 @@ _BAD = {  # values refused by the named option, whatever the format
     "sep": [5, "|"], "header": ["x", 1], "compress": ["x", None], "chunk_events": ["a", 0],
     "index_step_us": [1.5, 0], "events_per_message": [0, "1"], "message_period_us": [-1, 2.5],
     "storage": ["zz", None], "overwrite": ["yes"], "frame_id": [3], "wrench_topic": [""],
-    "wrench": [[1, 2]],
+    "wrench": [[1, 2]], "events_per_packet": [0, "10", 2.5], "layout": ["mvsec", 1, None],
 }
 
 
@@ -51,10 +51,20 @@ def recordings(shared_data, tmp_path):
         "raw": shared_data / "prophesee" / "evt3_sample.raw",
         "text": shared_data / "davis240c" / "shapes_translation" / "events.txt",
     }
-    for fmt, name in (("npy", "e.npy"), ("npz", "e.npz"), ("hdf5", "e.h5")):
+    files["rosbag2"] = shared_data / "ros" / "test_events_1"
+    for fmt, name in (("npy", "e.npy"), ("npz", "e.npz"), ("hdf5", "e.h5"),
+                      ("aedat4", "e.aedat4")):
         p = tmp_path / name
         write_events(p, ev, geometry=g)
         files[fmt] = p
+    # a Prophesee DAT file by hand: '%' header, event type and size bytes, 8-byte CD events
+    words = np.zeros((ev.shape[0], 2), dtype="<u4")
+    words[:, 0] = ev["t"]
+    words[:, 1] = ev["x"].astype(np.uint32) | (ev["y"].astype(np.uint32) << 14) \
+        | (ev["p"].astype(np.uint32) << 28)
+    files["dat"] = tmp_path / "e.dat"
+    files["dat"].write_bytes(b"% Data file containing CD events.\n% Width 20\n% Height 10\n"
+                             + bytes([0x0C, 8]) + words.tobytes())
     return files
 
 
@@ -81,7 +91,7 @@ def test_reported_examples(recordings, tmp_path):
         (lambda: write_events(tmp_path / "w.h5", ea, compression_level=99), "compression_level", "hdf5"),
         (lambda: write_events(tmp_path / "w.txt", ea, geometry="x"), "geometry", "text"),
     ]
-    for call, option, fmt in wcases:
+    for call, option, _fmt in wcases:
         with pytest.raises(ConfigError) as info:
             call()
         assert option in str(info.value)
@@ -92,8 +102,11 @@ def _accepts(opt, value) -> bool:
     return opt.check(value)
 
 
-@pytest.mark.parametrize("fmt", ["text", "npy", "npz", "hdf5", "rosbag1", "raw"])
+@pytest.mark.parametrize("fmt", ["text", "npy", "npz", "hdf5", "rosbag1", "rosbag2", "raw",
+                                 "dat", "aedat4"])
 def test_read_fuzz(recordings, fmt):
+    if fmt == "aedat4":
+        pytest.importorskip("aedat", reason="the AEDAT4 decoder (evslip[aedat4]) is not installed")
     rng = random.Random(15)
     accepted = io_open.READ_OPTIONS[fmt]
     names = sorted(set(accepted) | set(_BAD) | {"colour", "compression", "time_units"})
@@ -112,7 +125,8 @@ def test_read_fuzz(recordings, fmt):
 
 
 @pytest.mark.parametrize("fmt,name", [("text", "w.txt"), ("npy", "w.npy"), ("npz", "w.npz"),
-                                      ("hdf5", "w.h5"), ("rosbag1", "w.bag")])
+                                      ("hdf5", "w.h5"), ("rosbag1", "w.bag"),
+                                      ("aedat4", "w.aedat4")])
 def test_write_fuzz(tmp_path, fmt, name):
     rng = random.Random(11)
     ev, g = _events(), SensorGeometry(20, 10)
@@ -141,6 +155,7 @@ def _keywords(func) -> set[str]:
 def test_declarations_match_the_signatures():
     """The declared options are exactly the keywords the readers and writers take."""
     from evslip.io.aedat import Aedat4Reader
+    from evslip.io.aedat_writer import write_aedat4
     from evslip.io.hdf5 import Hdf5Reader, write_hdf5
     from evslip.io.numpy_io import NpyReader, NpzReader, write_npy, write_npz
     from evslip.io.prophesee import DatEventStream, RawEventStream
@@ -152,7 +167,8 @@ def test_declarations_match_the_signatures():
                "raw": RawEventStream, "dat": DatEventStream}
     for fmt, cls in readers.items():
         assert _keywords(cls) - {"chunk_size"} == set(io_open.READ_OPTIONS[fmt]), fmt
-    writers = {"text": write_text, "npy": write_npy, "npz": write_npz, "hdf5": write_hdf5}
+    writers = {"text": write_text, "npy": write_npy, "npz": write_npz, "hdf5": write_hdf5,
+               "aedat4": write_aedat4}
     for fmt, func in writers.items():
         assert _keywords(func) - {"geometry"} == set(io_open.WRITE_OPTIONS[fmt]), fmt
     assert _keywords(write_bag) - {"geometry", "ros_version"} == set(io_open.WRITE_OPTIONS["rosbag1"])

@@ -16,7 +16,7 @@ from evslip.cli.io_options import (
 )
 from evslip.io import DEFAULT_CHUNK_SIZE, write_events
 from evslip.io.atomic import check_interrupt, deferred_interrupts
-from evslip.io.open import write_format
+from evslip.io.open import WRITE_FORMATS, write_format
 
 
 @click.command("convert")
@@ -26,7 +26,7 @@ from evslip.io.open import write_format
 @click.option("--chunk-size", type=CHUNK_SIZE, default=DEFAULT_CHUNK_SIZE,
               show_default=True, help="Events per chunk (memory stays bounded by it).")
 @click.option("--format", "fmt", default=None,
-              type=click.Choice(["text", "npy", "npz", "hdf5", "rosbag1", "rosbag2"]),
+              type=click.Choice(list(WRITE_FORMATS)),
               help="Output format (default: from DST's extension; a path ending in / is a ROS 2 bag).")
 @click.option("--width", type=click.IntRange(min=1), default=None, help="Sensor width of SRC.")
 @click.option("--height", type=click.IntRange(min=1), default=None, help="Sensor height of SRC.")
@@ -34,7 +34,8 @@ from evslip.io.open import write_format
 @overwrite_option
 def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | None,
             width: int | None, height: int | None, on_unsorted: str, overwrite: bool) -> None:
-    """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, ROS 2 folder), streaming.
+    """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, .aedat4, ROS 2 folder),
+    streaming.
 
     DST is written aside and renamed into place when complete: an error or Ctrl-C leaves no
     DST (and an existing one, replaced only with --overwrite, untouched)."""

@@ -47,8 +47,9 @@ _EXTENSIONS = {
     ".mcap": "rosbag2", ".raw": "raw", ".dat": "dat", ".aedat4": "aedat4",
 }
 _WRITE_EXTENSIONS = {".txt": "text", ".csv": "text", ".tsv": "text", ".npy": "npy",
-                     ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5", ".bag": "rosbag1"}
-WRITE_FORMATS = ("text", "npy", "npz", "hdf5", "rosbag1", "rosbag2")
+                     ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5", ".bag": "rosbag1",
+                     ".aedat4": "aedat4"}
+WRITE_FORMATS = ("text", "npy", "npz", "hdf5", "rosbag1", "rosbag2", "aedat4")
 
 
 # --------------------------------------------------------------------------- detection
@@ -285,6 +286,7 @@ WRITE_OPTIONS: dict[str, dict[str, _Opt]] = {
              "chunk_events": _int_range(1), "index_step_us": _int_range(1)},
     "rosbag1": _BAG_WRITE,
     "rosbag2": _BAG_WRITE,
+    "aedat4": {"events_per_packet": _int_range(1)},
 }
 
 
@@ -360,19 +362,20 @@ def write_events(path: str | os.PathLike[str], events: Any, *,
     Parameters
     ----------
     path:
-        Target file. ``.h5``/``.hdf5`` (evslip HDF5 layout), ``.npy``, ``.npz``,
-        ``.txt``/``.csv``/``.tsv`` (text), ``.bag`` (ROS 1), or a folder path ending in ``/``
-        (ROS 2 bag; ``storage="mcap"`` for MCAP).
+        Target file. ``.h5``/``.hdf5`` (evslip HDF5 layout; ``layout="dsec"`` for DSEC's),
+        ``.npy``, ``.npz``, ``.txt``/``.csv``/``.tsv`` (text), ``.bag`` (ROS 1), ``.aedat4``
+        (AEDAT 4.0, uncompressed), or a folder path ending in ``/`` (ROS 2 bag;
+        ``storage="mcap"`` for MCAP).
     events:
         An :class:`EventArray`, an :class:`EventStream`, an event array, or an iterable of
         event arrays (chunks, globally sorted by ``t``).
     geometry:
-        Sensor size; taken from ``events`` when it has one. Needed by HDF5 and bags.
+        Sensor size; taken from ``events`` when it has one. Needed by HDF5, AEDAT4 and bags.
     format:
-        One of ``text, npy, npz, hdf5, rosbag1, rosbag2`` to override the extension.
+        One of ``text, npy, npz, hdf5, rosbag1, rosbag2, aedat4`` to override the extension.
     **options:
-        Forwarded to the writer (``time_unit`` for text, ``compression`` for HDF5,
-        ``topic``, ``storage``... for bags).
+        Forwarded to the writer (``time_unit`` for text, ``compression`` and ``layout`` for
+        HDF5, ``events_per_packet`` for AEDAT4, ``topic``, ``storage``... for bags).
 
     Raises
     ------
@@ -403,7 +406,7 @@ def _write_events(path: str | os.PathLike[str], events: Any, *,
                           f"{geometry!r}")
     chunks, geometry, _ = _source(events, geometry)
     target = os.fspath(path)
-    if fmt in ("hdf5", "rosbag1", "rosbag2") and geometry is None:
+    if fmt in ("hdf5", "rosbag1", "rosbag2", "aedat4") and geometry is None:
         raise ConfigError(f"writing {fmt} needs the sensor geometry: pass geometry=SensorGeometry(w, h)")
     chunks = checked_chunks(chunks, geometry, target)
     if fmt == "text":
@@ -418,6 +421,10 @@ def _write_events(path: str | os.PathLike[str], events: Any, *,
     elif fmt == "hdf5":
         from evslip.io.hdf5 import write_hdf5
         _call_with_options(write_hdf5, "HDF5 writer", target, chunks, geometry=geometry, **options)
+    elif fmt == "aedat4":
+        from evslip.io.aedat_writer import write_aedat4
+        _call_with_options(write_aedat4, "AEDAT4 writer", target, chunks, geometry=geometry,
+                           **options)
     else:
         from evslip.io.rosbag_writer import write_bag
         ros_version = 1 if fmt == "rosbag1" else 2
