@@ -1,0 +1,1156 @@
+"""A live, scrubbable view of the slip loop in Rerun (``evslip run --view``, ``evslip view``).
+
+Rerun (``rerun-sdk``, the ``[view]`` extra, MIT / Apache-2.0) records time-indexed streams and
+ships its native and web viewers in the wheel (offline, no account). This module logs one
+layout of entities (:data:`ENTITIES`, docs/view.md) from four kinds of input:
+
+- the online loop, live: :class:`RerunView` observes a :class:`~evslip.runtime.pipeline.Pipeline`
+  (its ``event_tap`` and every :class:`~evslip.runtime.pipeline.StepResult`), see :func:`watch`;
+- a recording (:func:`log_detection` of :func:`evslip.detection.pipeline.detect`'s result);
+- a run log (:func:`log_runlog`, ``run.h5`` of ``evslip run --log``);
+- a simulator output folder (:func:`log_sim_folder`: events, F/T and the truth).
+
+Viewing never slows the control loop: on the loop's thread :class:`RerunView` only copies the
+chunk's events (the tap's arrays live only during the call) and puts references into a bounded
+queue (``put_nowait``); when the queue is full the item is dropped and counted
+(:attr:`RerunView.dropped`), never waited for. The Rerun calls run in the view's own thread,
+which batches the per-window series (``send_columns``, one call per entity per flush).
+A :class:`StepResult` is queued as it is, without a copy: its columns are views of the
+pipeline's window block, which is written once per window and replaced, not overwritten, when
+full (``FusedWindowDetector``), so they stay valid after the call.
+
+Timelines: ``time``, event time in seconds from the view's origin (the first event, or the
+task's origin), and ``window``, the window index, on the per-window series.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import queue
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evslip.core import SensorGeometry
+from evslip.errors import ConfigError, EventFormatError, MissingDependencyError
+from evslip.runtime.runlog import WINDOW_DTYPE
+from evslip.runtime.stages import Stage
+
+APPLICATION_ID = "evslip"
+
+#: Event classes in the event image (a SegmentationImage: one class id per pixel, coloured by
+#: the annotation context). The pixel shows the highest class among the span's events there
+#: (corner over edge over flat: the rare features stay visible), with the polarity of its
+#: latest event of that class. Without labels (the baseline approach) every event is "flat".
+EVENT_CLASSES: tuple[tuple[int, str, tuple[int, int, int]], ...] = (
+    (0, "no event", (24, 24, 30)),
+    (1, "flat OFF", (40, 90, 170)),
+    (2, "flat ON", (120, 190, 255)),
+    (3, "edge OFF", (200, 140, 0)),
+    (4, "edge ON", (255, 215, 0)),
+    (5, "corner OFF", (200, 30, 60)),
+    (6, "corner ON", (255, 70, 110)),
+)
+#: Colours of the three counts (and of their thresholds, drawn thinner).
+CHANNEL_COLOURS = {"raw": (200, 200, 200), "edge": (255, 215, 0), "corner": (255, 70, 110)}
+STAGE_COLOURS = {"IDLE": (90, 90, 90), "SAMPLING": (80, 140, 220), "GRASPING": (150, 110, 220),
+                 "MONITORING": (60, 170, 90), "DONE": (70, 70, 70)}
+SLIP_COLOUR = (230, 60, 60)
+TRUE_SLIP_COLOUR = (255, 150, 50)
+CHANNELS = ("raw", "edge", "corner")
+
+#: The entity paths and what each holds (docs/view.md; the tests read them back).
+ENTITIES: dict[str, str] = {
+    "events": "event image per span: SegmentationImage of EVENT_CLASSES",
+    "events/marker": "the marker's outline, where known (simulation truth): LineStrips2D",
+    **{f"counts/{c}/count": f"{c} events per window" for c in CHANNELS},
+    **{f"counts/{c}/on": f"{c} threshold Th (1 + S_bias): slip turns on at or above it"
+       for c in CHANNELS},
+    **{f"counts/{c}/off": f"{c} noise threshold Th (after the floor): slip turns off below it"
+       for c in CHANNELS},
+    "state/stage": "task stage (StateChange at every change)",
+    "state/slip": "detected slip episodes (StateChange 'slip' / reset)",
+    "state/true_slip": "true slip (simulation truth)",
+    "force/commanded": "grip force in force after each window (% of the gripper's maximum)",
+    "force/commands": "grip commands sent (points, %)",
+    "force/actual": "actual grip force (simulation truth, %)",
+    "ft/fx": "F/T force x (N)", "ft/fy": "F/T force y (N)", "ft/fz": "F/T force z (N)",
+    "truth/displacement_mm": "true slip displacement of the marker since the start (mm)",
+    "latency/processing_us": "processing time per window (us)",
+    "latency/latency_us": "window end to result latency (us; real-time sources only)",
+    "view/dropped": "queue items the live view dropped so far (frames, windows, F/T)",
+}
+
+
+def _rr():
+    try:
+        import rerun as rr
+    except ImportError as exc:  # the optional extra
+        raise MissingDependencyError("the Rerun view", "view", "rerun-sdk") from exc
+    return rr
+
+
+# -- the layout ----------------------------------------------------------------------------------
+def blueprint(*, truth: bool = False, ft: bool = True, latency: bool = True) -> Any:
+    """The panels, set from code so the story reads on first open.
+
+    Left: the event image (with the marker) above the stage / slip lanes. Right: the three
+    counts against their thresholds, one panel each (so each keeps its own scale), then the grip
+    force (and the truth's displacement), the F/T and the latency in tabs. The time panel shows
+    the ``time`` timeline (event seconds)."""
+    _rr()
+    import rerun.blueprint as rrb
+
+    counts = [rrb.TimeSeriesView(origin=f"counts/{c}", name=f"{c} count vs thresholds",
+                                 plot_legend=rrb.PlotLegend(corner="LeftTop"))
+              for c in CHANNELS]
+    force_contents = ["/force/**"] + (["/truth/**"] if truth else [])
+    lower = [rrb.TimeSeriesView(contents=force_contents, name="grip force (%)"
+                                + (" and true slip (mm)" if truth else ""),
+                                plot_legend=rrb.PlotLegend(corner="LeftTop"))]
+    if ft:
+        lower.append(rrb.TimeSeriesView(origin="ft", name="F/T force (N)"))
+    if latency:
+        lower.append(rrb.TimeSeriesView(origin="latency", name="loop latency (us)"))
+    right = rrb.Vertical(*counts, rrb.Tabs(*lower, name="force / F/T / latency"),
+                         row_shares=[1, 1, 1, 1.3])
+    left = rrb.Vertical(
+        rrb.Spatial2DView(origin="events", name="events (corner / edge / flat, ON / OFF)",
+                          background=EVENT_CLASSES[0][2]),
+        rrb.StateTimelineView(origin="state", name="stage and slip"),
+        row_shares=[3, 1])
+    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[1, 1.2]),
+                         rrb.TimePanel(timeline="time"), collapse_panels=True)
+
+
+# -- where the data goes ---------------------------------------------------------------------------
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now (for the web viewer and its gRPC proxy)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class WebViewer:
+    """``rerun --serve-web`` bound to 127.0.0.1 only (the CLI's default binds every interface):
+    the web viewer over HTTP on ``web_port`` and the gRPC proxy the SDK logs to on
+    ``grpc_port``. Stop it with :meth:`stop` (or use it as a context manager)."""
+
+    def __init__(self, *, web_port: int | None = None, grpc_port: int | None = None,
+                 memory_limit: str = "25%") -> None:
+        _rr()
+        exe = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
+        self.web_port = int(web_port) if web_port else free_port()
+        self.grpc_port = int(grpc_port) if grpc_port else free_port()
+        if exe is None:
+            raise MissingDependencyError("the web viewer (the 'rerun' command)", "view",
+                                         "rerun-sdk")
+        # memory_limit: the proxy keeps the data for late viewers; a bound keeps a long run
+        # from eating the machine (the oldest data goes first)
+        self.process = subprocess.Popen(
+            [exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(self.grpc_port),
+             "--web-viewer-port", str(self.web_port), "--server-memory-limit", memory_limit],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+
+    @property
+    def grpc_url(self) -> str:
+        return f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+
+    @property
+    def url(self) -> str:
+        from urllib.parse import quote
+
+        return f"http://127.0.0.1:{self.web_port}/?url={quote(self.grpc_url, safe='')}"
+
+    def wait_ready(self, timeout_s: float = 20.0) -> None:
+        """Wait until both ports accept connections (:class:`ConfigError` if it exits)."""
+        deadline = time.monotonic() + timeout_s
+        pending = {self.web_port, self.grpc_port}
+        while pending:
+            if self.process.poll() is not None:
+                raise ConfigError(f"the Rerun web viewer exited with code {self.process.returncode}"
+                                  f" (ports {self.web_port}, {self.grpc_port} taken?)")
+            for port in list(pending):
+                with socket.socket() as s:
+                    s.settimeout(0.2)
+                    if s.connect_ex(("127.0.0.1", port)) == 0:
+                        pending.discard(port)
+            if pending and time.monotonic() > deadline:
+                raise ConfigError(f"the Rerun web viewer did not open port(s) {sorted(pending)} "
+                                  f"within {timeout_s:g} s")
+            if pending:
+                time.sleep(0.1)
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+    def __enter__(self) -> WebViewer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def _has_display() -> bool:
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+def open_recording(*, save: str | os.PathLike[str] | None = None, web: WebViewer | None = None,
+                   spawn: bool = False, name: str = "evslip", truth: bool = False,
+                   ft: bool = True, latency: bool = True) -> Any:
+    """A Rerun recording stream that writes to ``save`` (an .rrd file), a :class:`WebViewer`,
+    and / or a native viewer it spawns (``spawn``: needs a display), with the blueprint.
+
+    At least one destination is needed (:class:`ConfigError`)."""
+    rr = _rr()
+    if save is None and web is None and not spawn:
+        raise ConfigError("the view needs somewhere to go: a file (--save / --view-save), the "
+                          "web viewer (--web) or the native viewer")
+    if spawn and not _has_display():
+        raise ConfigError("no display for the native Rerun viewer ($DISPLAY is unset): use the "
+                          "web viewer (--web / --view-web) or write a file (--save out.rrd) and "
+                          "open it elsewhere with 'rerun out.rrd'")
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
+    bp = blueprint(truth=truth, ft=ft, latency=latency)
+    sinks = []
+    if save is not None:
+        sinks.append(rr.FileSink(os.fspath(save)))
+    if web is not None:
+        sinks.append(rr.GrpcSink(web.grpc_url))
+    if spawn:
+        port = free_port()  # (its own port: another viewer may hold Rerun's default 9876)
+        rr.spawn(port=port, connect=False, hide_welcome_screen=True)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+    rec.set_sinks(*sinks, default_blueprint=bp)
+    rec.send_recording_name(name)
+    rec.send_blueprint(bp)
+    return rec
+
+
+# -- the event image -----------------------------------------------------------------------------
+class EventImager:
+    """Accumulates events into one class image per ``span_us`` of event time.
+
+    :meth:`push` takes a time-sorted chunk (any length, any number of spans) and returns the
+    images of the spans it completed, as ``(span_end_us, image)``; :meth:`flush` the last,
+    incomplete one. ``image`` is (height, width) uint8 of :data:`EVENT_CLASSES` ids.
+    """
+
+    def __init__(self, geometry: SensorGeometry, span_us: int, origin_us: int) -> None:
+        if span_us <= 0:
+            raise ConfigError(f"the image span must be positive, got {span_us} us")
+        self.shape = (geometry.height, geometry.width)
+        self.span_us = int(span_us)
+        self.origin_us = int(origin_us)
+        self._index: int | None = None  # span being filled
+        self._image = np.zeros(self.shape, dtype=np.uint8)
+
+    def _paint(self, x: np.ndarray, y: np.ndarray, p: np.ndarray, lab: np.ndarray | None) -> None:
+        img = self._image
+        if lab is None:  # no labels: every event is flat
+            img[y, x] = 1 + p
+            return
+        for cls in (0, 1, 2):  # higher classes last: they win
+            sel = lab == cls
+            if not sel.any():
+                continue
+            ys, xs = y[sel], x[sel]
+            keep = img[ys, xs] <= 2 * cls + 2  # not above this class already
+            img[ys[keep], xs[keep]] = 2 * cls + 1 + p[sel][keep]
+
+    def push(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
+             lab: np.ndarray | None) -> list[tuple[int, np.ndarray]]:
+        done: list[tuple[int, np.ndarray]] = []
+        if t.size == 0:
+            return done
+        span = (t - self.origin_us) // self.span_us
+        first, last = int(span[0]), int(span[-1])
+        if self._index is None:
+            self._index = first
+        cuts = np.searchsorted(span, np.arange(max(first, self._index) + 1, last + 1))
+        bounds = [0, *cuts.tolist(), t.size]
+        xs, ys = x.astype(np.intp), y.astype(np.intp)
+        ps = p.astype(np.uint8)
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            if b <= a:
+                continue
+            k = int(span[a])
+            if k > self._index:
+                done.append(self._emit())
+                self._index = k
+            self._paint(xs[a:b], ys[a:b], ps[a:b], None if lab is None else lab[a:b])
+        return done
+
+    def _emit(self) -> tuple[int, np.ndarray]:
+        end = self.origin_us + (self._index + 1) * self.span_us
+        image, self._image = self._image, np.zeros(self.shape, dtype=np.uint8)
+        return end, image
+
+    def flush(self) -> list[tuple[int, np.ndarray]]:
+        if self._index is None:
+            return []
+        out = [self._emit()]
+        self._index = None
+        return out
+
+
+# -- the logger ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ThresholdRow:
+    """Thresholds in force for the windows starting at or after ``t_us``."""
+
+    t_us: int
+    raw: float
+    edge: float
+    corner: float
+    sbias: float
+    floor: float
+
+    def on(self, channel: str) -> float:
+        return max(getattr(self, channel), self.floor) * (1.0 + self.sbias)
+
+    def off(self, channel: str) -> float:
+        return max(getattr(self, channel), self.floor)
+
+
+def _marker_outline(x_mm: float, y_mm: float, theta: float, size_mm: float,
+                    camera: Any) -> np.ndarray:
+    half = size_mm / 2.0
+    corners = np.array([[-half, -half], [half, -half], [half, half], [-half, half],
+                        [-half, -half]])
+    c, s = math.cos(theta), math.sin(theta)
+    rot = corners @ np.array([[c, s], [-s, c]])
+    u, v = camera.project(x_mm + rot[:, 0], y_mm + rot[:, 1])
+    return np.column_stack([u, v])
+
+
+class _Logger:
+    """Turns evslip's arrays into Rerun calls (on whichever thread calls it)."""
+
+    def __init__(self, rec: Any, geometry: SensorGeometry, *, window_us: int, span_us: int,
+                 origin_us: int | None, gripper: Any = None, camera: Any = None,
+                 marker_size_mm: float | None = None) -> None:
+        self.rr = _rr()
+        self.rec = rec
+        self.geometry = geometry
+        self.window_us = int(window_us)
+        self.span_us = int(span_us)
+        self.origin_us = origin_us
+        self.imager: EventImager | None = None
+        self.thresholds: list[ThresholdRow] = []
+        self.gripper = gripper
+        self.camera = camera
+        self.marker_size_mm = marker_size_mm
+        self._stage: int | None = None
+        self._slip: bool | None = None
+        self._true_slip: bool | None = None
+        self._truth_pose: np.ndarray | None = None  # (t, x_mm, y_mm, theta) of the last rows
+        self._xy0: tuple[float, float] | None = None
+        self._t_latest = 0
+        self._static()
+
+    # static: colours and names
+    def _static(self) -> None:
+        rr, rec = self.rr, self.rec
+        rec.log("events", rr.AnnotationContext([rr.AnnotationInfo(id=i, label=name, color=c)
+                                                for i, name, c in EVENT_CLASSES]), static=True)
+        for ch in CHANNELS:
+            col = CHANNEL_COLOURS[ch]
+            rec.log(f"counts/{ch}/count", rr.SeriesLines(colors=[col], names=f"{ch} count",
+                                                         widths=[1.5]), static=True)
+            rec.log(f"counts/{ch}/on", rr.SeriesLines(colors=[SLIP_COLOUR], widths=[1.0],
+                                                      names="on: Th (1 + S_bias)"), static=True)
+            rec.log(f"counts/{ch}/off", rr.SeriesLines(colors=[(120, 120, 140)], widths=[1.0],
+                                                       names="off: Th"), static=True)
+        rec.log("force/commanded", rr.SeriesLines(colors=[(60, 170, 90)], widths=[2.0],
+                                                  names="commanded (%)"), static=True)
+        rec.log("force/commands", rr.SeriesPoints(colors=[(60, 220, 110)], marker_sizes=[4.0],
+                                                  names="command sent (%)"), static=True)
+        rec.log("force/actual", rr.SeriesLines(colors=[(200, 120, 255)], widths=[1.5],
+                                               names="actual (truth, %)"), static=True)
+        rec.log("truth/displacement_mm", rr.SeriesLines(colors=[TRUE_SLIP_COLOUR], widths=[1.5],
+                                                        names="true slip displacement (mm)"),
+                static=True)
+        for axis, col in (("fx", (230, 80, 80)), ("fy", (80, 200, 80)), ("fz", (90, 140, 255))):
+            rec.log(f"ft/{axis}", rr.SeriesLines(colors=[col], names=f"F{axis[1]} (N)"),
+                    static=True)
+        rec.log("latency/processing_us", rr.SeriesLines(colors=[(180, 180, 180)],
+                                                        names="processing (us)"), static=True)
+        rec.log("latency/latency_us", rr.SeriesLines(colors=[(255, 160, 60)],
+                                                     names="window end -> result (us)"),
+                static=True)
+        rec.log("state/stage", rr.StateConfiguration(
+            values=list(STAGE_COLOURS), colors=list(STAGE_COLOURS.values())), static=True)
+        rec.log("state/slip", rr.StateConfiguration(values=["slip"], labels=["slip (detected)"],
+                                                    colors=[SLIP_COLOUR]), static=True)
+        rec.log("state/true_slip", rr.StateConfiguration(values=["true slip"],
+                                                         colors=[TRUE_SLIP_COLOUR]), static=True)
+
+    def _origin(self, t_us: int) -> int:
+        if self.origin_us is None:
+            self.origin_us = int(t_us)
+        return self.origin_us
+
+    def _seconds(self, t_us: np.ndarray) -> np.ndarray:
+        return (np.asarray(t_us, dtype=np.int64) - self.origin_us) * 1e-6
+
+    def _send(self, entity: str, t_us: np.ndarray, values: np.ndarray,
+              window: np.ndarray | None = None) -> None:
+        values = np.asarray(values, dtype=np.float64)
+        keep = np.isfinite(values)
+        if not keep.all():
+            t_us, values = t_us[keep], values[keep]
+            window = None if window is None else window[keep]
+        if values.size == 0:
+            return
+        rr = self.rr
+        indexes = [rr.TimeColumn("time", duration=self._seconds(t_us))]
+        if window is not None:
+            indexes.append(rr.TimeColumn("window", sequence=window))
+        self.rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
+
+    def _state(self, entity: str, t_us: Iterable[int], states: Iterable[str]) -> None:
+        rr = self.rr
+        for t, state in zip(t_us, states):
+            self.rec.set_time("time", duration=(int(t) - self.origin_us) * 1e-6)
+            self.rec.log(entity, rr.StateChange(state=[state]))
+
+    # -- inputs --------------------------------------------------------------------------------
+    def events(self, events: np.ndarray, labels: np.ndarray | None) -> None:
+        if events.size == 0:
+            return
+        t = events["t"]
+        origin = self._origin(int(t[0]))
+        if self.imager is None:
+            self.imager = EventImager(self.geometry, self.span_us, origin)
+        self._images(self.imager.push(t, events["x"], events["y"], events["p"], labels))
+        self._t_latest = max(self._t_latest, int(t[-1]))
+
+    def _images(self, frames: list[tuple[int, np.ndarray]]) -> None:
+        rr, rec = self.rr, self.rec
+        for end_us, image in frames:
+            rec.set_time("time", duration=(end_us - self.origin_us) * 1e-6)
+            rec.log("events", rr.SegmentationImage(image, opacity=1.0))
+            outline = self._marker_at(end_us)
+            if outline is not None:
+                rec.log("events/marker", rr.LineStrips2D([outline], colors=[(255, 255, 255)],
+                                                         radii=[0.6], labels=["marker (truth)"]))
+
+    def _marker_at(self, t_us: int) -> np.ndarray | None:
+        pose = self._truth_pose
+        if pose is None or self.camera is None or self.marker_size_mm is None or not len(pose):
+            return None
+        k = min(int(np.searchsorted(pose[:, 0], t_us, side="right")) - 1, len(pose) - 1)
+        if k < 0:
+            return None
+        _, x, y, theta = pose[k]
+        return _marker_outline(float(x), float(y), float(theta), self.marker_size_mm,
+                               self.camera)
+
+    def thresholds_from(self, rows: Iterable[ThresholdRow]) -> None:
+        for row in rows:
+            self.thresholds.append(row)
+        self.thresholds.sort(key=lambda r: r.t_us)
+
+    def windows(self, rows: np.ndarray) -> None:
+        """Rows of :data:`~evslip.runtime.runlog.WINDOW_DTYPE`."""
+        if rows.size == 0:
+            return
+        start = rows["start_us"].astype(np.int64)
+        self._origin(int(start[0]))
+        t_end = start + self.window_us  # a window's values are known at its end
+        index = (start - self.origin_us) // self.window_us
+        for ch in CHANNELS:
+            self._send(f"counts/{ch}/count", t_end, rows[ch], index)
+        judged = rows["stage"] == int(Stage.MONITORING)
+        if self.thresholds and judged.any():
+            th_t = np.array([r.t_us for r in self.thresholds], dtype=np.int64)
+            which = np.searchsorted(th_t, start, side="right") - 1
+            sel = judged & (which >= 0)
+            if sel.any():
+                for ch in CHANNELS:
+                    on = np.array([r.on(ch) for r in self.thresholds])[which[sel]]
+                    off = np.array([r.off(ch) for r in self.thresholds])[which[sel]]
+                    self._send(f"counts/{ch}/on", t_end[sel], on, index[sel])
+                    self._send(f"counts/{ch}/off", t_end[sel], off, index[sel])
+        self._send("force/commanded", t_end, rows["force_pct"], index)
+        self._send("latency/processing_us", t_end, rows["processing_us"], index)
+        self._send("latency/latency_us", t_end, rows["latency_us"], index)
+        # stage and slip lanes: a StateChange where the value changes
+        stage = rows["stage"].astype(np.int64)
+        prev = np.concatenate([[-1 if self._stage is None else self._stage], stage[:-1]])
+        change = np.flatnonzero(stage != prev)
+        self._state("state/stage", start[change], [Stage(int(s)).name for s in stage[change]])
+        self._stage = int(stage[-1])
+        slip = rows["slip"].astype(bool)
+        prev = np.concatenate([[False if self._slip is None else self._slip], slip[:-1]])
+        change = np.flatnonzero(slip != prev)
+        self._state("state/slip", start[change], ["slip" if slip[k] else "" for k in change])
+        self._slip = bool(slip[-1])
+        self._t_latest = max(self._t_latest, int(t_end[-1]))
+
+    def commands(self, t_us: np.ndarray, force_pct: np.ndarray) -> None:
+        if len(t_us):
+            self._origin(int(t_us[0]))
+            self._send("force/commands", np.asarray(t_us, dtype=np.int64), force_pct)
+
+    def wrench(self, rows: np.ndarray) -> None:
+        if rows is None or len(rows) == 0:
+            return
+        t = rows["t"].astype(np.int64)
+        self._origin(int(t[0]))
+        for axis in ("fx", "fy", "fz"):
+            self._send(f"ft/{axis}", t, rows[axis])
+
+    def truth(self, rows: np.ndarray) -> None:
+        """Rows of :data:`evslip.sim.truth.TRUTH_DTYPE`."""
+        if rows is None or len(rows) == 0:
+            return
+        t = rows["t"].astype(np.int64)
+        self._origin(int(t[0]))
+        if self._xy0 is None:
+            self._xy0 = (float(rows["x_mm"][0]), float(rows["y_mm"][0]))
+        disp = np.hypot(rows["x_mm"] - self._xy0[0], rows["y_mm"] - self._xy0[1])
+        self._send("truth/displacement_mm", t, disp)
+        if self.gripper is not None:
+            actual = np.array([self.gripper.percent_from_force(float(f))
+                               for f in rows["grip_actual_n"]])
+            self._send("force/actual", t, actual)
+        slip = rows["slipping"].astype(bool)
+        prev = np.concatenate([[False if self._true_slip is None else self._true_slip],
+                               slip[:-1]])
+        change = np.flatnonzero(slip != prev)
+        self._state("state/true_slip", t[change],
+                    ["true slip" if slip[k] else "" for k in change])
+        self._true_slip = bool(slip[-1])
+        pose = np.column_stack([t, rows["x_mm"], rows["y_mm"], rows["theta_rad"]])
+        self._truth_pose = pose if self._truth_pose is None else np.concatenate(
+            [self._truth_pose[-1:], pose])
+
+    def dropped(self, count: int) -> None:
+        if self.origin_us is not None:
+            self._send("view/dropped", np.array([self._t_latest]), np.array([float(count)]))
+
+    def finish(self) -> None:
+        if self.imager is not None:
+            self._images(self.imager.flush())
+
+
+# -- live: the off-thread view -----------------------------------------------------------------
+_STOP = object()
+
+
+class RerunView:
+    """The live view of a pipeline: loop-thread hooks that never wait, Rerun in a thread.
+
+    Parameters
+    ----------
+    recording:
+        A Rerun recording stream (:func:`open_recording`).
+    geometry:
+        Sensor size (the event image).
+    window_us:
+        The task's window (window index timeline, window ends).
+    span_ms:
+        Event time accumulated into one event image (default 20 ms: 50 images per second of
+        event time, smooth to scrub through, and enough events per image at slip rates to show
+        the marker's outline; 0.5 ms windows would give 2000 sparse images per second).
+    queue_size:
+        Items (event chunks, step results, F/T packets) the queue holds before it drops
+        (default 4096: about 1 s of 0.5 ms windows with their event chunks, two items each, so a
+        logger that stalls for less than a second loses nothing).
+    flush_s:
+        Wall time between batched sends of the per-window series (default 0.1 s: ten updates
+        per second in the viewer, few Rerun calls per second).
+    threaded:
+        ``False`` handles every item at once on the caller's thread (nothing dropped; for
+        offline logging and tests).
+    """
+
+    def __init__(self, recording: Any, geometry: SensorGeometry, *, window_us: int,
+                 span_ms: float = 20.0, queue_size: int = 4096, flush_s: float = 0.1,
+                 threaded: bool = True, origin_us: int | None = None, gripper: Any = None,
+                 camera: Any = None, marker_size_mm: float | None = None,
+                 start: bool = True) -> None:
+        if not (isinstance(span_ms, (int, float)) and math.isfinite(span_ms) and span_ms > 0):
+            raise ConfigError(f"the view's span must be a positive number of ms, got {span_ms!r}")
+        if not isinstance(queue_size, int) or queue_size < 1:
+            raise ConfigError(f"queue_size must be a positive integer, got {queue_size!r}")
+        self.recording = recording
+        self.logger = _Logger(recording, geometry, window_us=window_us,
+                              span_us=max(1, round(span_ms * 1000)), origin_us=origin_us,
+                              gripper=gripper, camera=camera, marker_size_mm=marker_size_mm)
+        self.threaded = bool(threaded)
+        self.flush_s = float(flush_s)
+        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
+        #: Items dropped because the queue was full, by kind (``events``, ``windows``, ``ft``,
+        #: ``truth``): the view lost them, the loop did not wait.
+        self.dropped: dict[str, int] = {"events": 0, "windows": 0, "ft": 0, "truth": 0}
+        self.error: BaseException | None = None
+        self.closed = False
+        self._rows: list[np.ndarray] = []
+        self._thread = threading.Thread(target=self._work, name="evslip-view", daemon=True)
+        self._started = False
+        if self.threaded and start:
+            self.start()
+
+    def start(self) -> RerunView:
+        if self.threaded and not self._started:
+            self._started = True
+            self._thread.start()
+        return self
+
+    @property
+    def n_dropped(self) -> int:
+        return sum(self.dropped.values())
+
+    # -- loop-thread hooks (never block) -------------------------------------------------------
+    def _put(self, kind: str, item: tuple) -> None:
+        if not self.threaded:
+            self._handle(item)
+            return
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped[kind] += 1
+
+    def tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:
+        """The pipeline's ``event_tap``: copies the chunk (its arrays live only during the
+        call) and queues it."""
+        self._put("events", ("events", events.copy(), None if labels is None else labels.copy()))
+
+    def step(self, result: Any) -> None:
+        """A :class:`~evslip.runtime.pipeline.StepResult`: queued as it is (see the module
+        docstring: its columns stay valid)."""
+        if len(result) or result.thresholds or result.commands:
+            self._put("windows", ("step", result))
+
+    def wrench(self, rows: np.ndarray | None) -> None:
+        if rows is not None and len(rows):
+            self._put("ft", ("ft", np.array(rows, copy=True)))
+
+    def truth(self, rows: np.ndarray | None) -> None:
+        if rows is not None and len(rows):
+            self._put("truth", ("truth", np.array(rows, copy=True)))
+
+    # -- the view's thread ---------------------------------------------------------------------
+    def _handle(self, item: tuple) -> None:
+        kind = item[0]
+        lg = self.logger
+        if kind == "events":
+            lg.events(item[1], item[2])
+        elif kind == "step":
+            step = item[1]
+            if step.thresholds:
+                ends = [c.t_us for c in step.stage_changes if c.previous == Stage.SAMPLING]
+                t = int(ends[-1]) if ends else None
+                lg.thresholds_from(_threshold_rows(step.thresholds, t, step))
+            if len(step):
+                self._rows.append(step.rows())
+            if step.commands:
+                sent = [c for c in step.commands if c.sent]
+                lg.commands(np.array([c.t_us for c in sent], dtype=np.int64),
+                            np.array([c.force_pct for c in sent]))
+            if not self.threaded:
+                self._flush_rows()
+        elif kind == "ft":
+            lg.wrench(item[1])
+        elif kind == "truth":
+            lg.truth(item[1])
+
+    def _flush_rows(self) -> None:
+        if self._rows:
+            rows = self._rows[0] if len(self._rows) == 1 else np.concatenate(self._rows)
+            self._rows = []
+            self.logger.windows(rows)
+
+    def _work(self) -> None:
+        next_flush = time.monotonic() + self.flush_s
+        try:
+            while True:
+                try:
+                    item = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if item is not None:
+                    self._handle(item)
+                if time.monotonic() >= next_flush:
+                    self._flush_rows()
+                    self.logger.dropped(self.n_dropped)
+                    next_flush = time.monotonic() + self.flush_s
+        except BaseException as exc:  # the view dies, the loop goes on (reported at close)
+            self.error = exc
+            while True:  # keep draining so the loop's put_nowait never meets a full queue
+                if self._queue.get() is _STOP:
+                    break
+            return
+        self._flush_rows()
+
+    def close(self, *, timeout_s: float = 30.0) -> dict[str, Any]:
+        """Send what is queued, flush the recording; returns ``{"dropped": {...}, "error"}``."""
+        if not self.closed:
+            self.closed = True
+            if self.threaded and self._started:
+                self._queue.put(_STOP)
+                self._thread.join(timeout_s)
+            elif self.threaded:  # never started: handle what is queued here
+                while not self._queue.empty():
+                    self._handle(self._queue.get_nowait())
+            if self.error is None:
+                self._flush_rows()
+                self.logger.finish()
+                self.logger.dropped(self.n_dropped)
+            self.recording.flush()
+        return {"dropped": dict(self.dropped), "error": None if self.error is None
+                else repr(self.error)}
+
+    # -- wiring --------------------------------------------------------------------------------
+    def attach_simulation(self, simulation: Any) -> None:
+        """Forward the simulator's truth rows (actual force, true slip, marker) to the view:
+        wraps this simulation's ``advance_to`` (an instance attribute; the class is not
+        touched)."""
+        inner = simulation.advance_to
+
+        def advance_to(t_us: int):
+            step = inner(t_us)
+            self.truth(getattr(step, "truth_rows", None))
+            return step
+
+        simulation.advance_to = advance_to
+
+
+def _threshold_rows(thresholds: Iterable[Any], t_us: int | None, step: Any) -> list[ThresholdRow]:
+    """Thresholds of a step: in force from the window after the calibration (the first window
+    the step closed after the sampling stage; its end if none)."""
+    rows = []
+    for th in thresholds:
+        t = t_us
+        if t is None:
+            t = int(step.counts.start_us[0]) if len(step) else 0
+        rows.append(ThresholdRow(int(t), float(th.raw), float(th.edge), float(th.corner),
+                                 float(th.sbias), float(th.floor)))
+    return rows
+
+
+class ViewedPipeline:
+    """A :class:`~evslip.runtime.pipeline.Pipeline` whose steps also go to a :class:`RerunView`.
+
+    It behaves as the pipeline (attributes are read from and written to it) but its
+    :meth:`feed`, :meth:`advance_to` and :meth:`finish` hand every result to the view, and
+    :meth:`close` closes the view after the pipeline (so a Ctrl-C in
+    :func:`evslip.runtime.runner.run` still flushes the view). See :func:`watch`.
+    """
+
+    __slots__ = ("_pipeline", "_view", "view_report")
+
+    def __init__(self, pipeline: Any, view: RerunView) -> None:
+        object.__setattr__(self, "_pipeline", pipeline)
+        object.__setattr__(self, "_view", view)
+        object.__setattr__(self, "view_report", None)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._pipeline, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        setattr(self._pipeline, name, value)
+
+    @property
+    def pipeline(self) -> Any:
+        return self._pipeline
+
+    @property
+    def view(self) -> RerunView:
+        return self._view
+
+    def feed(self, events: np.ndarray, *, until_us: int | None = None,
+             wrench: np.ndarray | None = None) -> Any:
+        step = self._pipeline.feed(events, until_us=until_us, wrench=wrench)
+        view = self._view
+        if wrench is not None:
+            view.wrench(wrench)
+        view.step(step)
+        return step
+
+    def advance_to(self, t_us: int) -> Any:
+        from evslip.core import EVENT_DTYPE
+
+        return self.feed(np.zeros(0, dtype=EVENT_DTYPE), until_us=int(t_us))
+
+    def finish(self) -> Any:
+        step = self._pipeline.finish()
+        self._view.step(step)
+        return step
+
+    def close(self, status: str = "complete") -> dict[str, Any]:
+        summary = self._pipeline.close(status)
+        if self.view_report is None:
+            object.__setattr__(self, "view_report", self._view.close())
+        return summary
+
+
+def watch(pipeline: Any, view: RerunView) -> ViewedPipeline:
+    """Attach ``view`` to ``pipeline``: its ``event_tap`` (which must be free) and its steps.
+
+    Returns the :class:`ViewedPipeline` to run instead of the pipeline (e.g. with
+    :func:`evslip.runtime.runner.run`)."""
+    if pipeline.event_tap is not None:
+        raise ConfigError("the pipeline already has an event_tap; the view needs it")
+    pipeline.event_tap = view.tap
+    return ViewedPipeline(pipeline, view)
+
+
+# -- offline: recordings, run logs, simulator folders ------------------------------------------
+def detection_rows(result: Any) -> np.ndarray:
+    """:func:`evslip.detection.pipeline.detect`'s windows as run-log window rows: stage
+    SAMPLING inside the sampling interval, MONITORING from its end (the judged windows), IDLE
+    before; force, processing and latency unknown (NaN)."""
+    w, d = result.windows, result.decisions
+    n = w.n_windows
+    rows = np.zeros(n, dtype=WINDOW_DTYPE)
+    rows["start_us"] = w.start_us
+    rows["end_us"] = w.start_us + result.window_us
+    for name in ("raw", "edge", "corner", "on", "off"):
+        rows[name] = getattr(w, name)
+    s0, s1 = result.sampling_us
+    end = w.start_us + result.window_us
+    stage = np.full(n, int(Stage.IDLE), dtype=np.uint8)
+    stage[(w.start_us >= s0) & (end <= s1)] = int(Stage.SAMPLING)
+    stage[w.start_us >= s1] = int(Stage.MONITORING)
+    rows["stage"] = stage
+    rows["slip"] = d.slip
+    rows["s_raw"], rows["s_edge"], rows["s_corner"] = d.s_raw, d.s_edge, d.s_corner
+    rows["force_pct"] = np.nan
+    rows["processing_us"] = np.nan
+    rows["latency_us"] = np.nan
+    return rows
+
+
+def _log_events(logger: _Logger, events: np.ndarray, labels: np.ndarray | None,
+                chunk: int = 1 << 20) -> None:
+    for a in range(0, len(events), chunk):
+        logger.events(events[a:a + chunk], None if labels is None else labels[a:a + chunk])
+
+
+def log_detection(recording: Any, events: Any, result: Any, *, span_ms: float = 20.0,
+                  wrench: np.ndarray | None = None) -> None:
+    """Log a recording and its detection (events with their labels, counts, thresholds,
+    slip, F/T)."""
+    ev = events.events if hasattr(events, "events") else np.asarray(events)
+    geometry = getattr(events, "geometry", None)
+    if geometry is None:
+        from evslip.core import DAVIS240C
+
+        geometry = DAVIS240C
+    logger = _Logger(recording, geometry, window_us=result.window_us,
+                     span_us=max(1, round(span_ms * 1000)), origin_us=int(result.origin_us))
+    th = result.thresholds
+    logger.thresholds_from([ThresholdRow(int(result.sampling_us[1]), th.raw, th.edge, th.corner,
+                                         th.sbias, th.floor)])
+    _log_events(logger, ev, result.labels)
+    logger.windows(detection_rows(result))
+    if wrench is not None:
+        logger.wrench(wrench)
+    logger.finish()
+    recording.flush()
+
+
+def log_runlog(recording: Any, log: Any, *, events: Any = None, labels: np.ndarray | None = None,
+               span_ms: float = 20.0) -> None:
+    """Log a run log (:class:`~evslip.runtime.runlog.RunLog`): windows, thresholds, stages,
+    slip, commands, F/T; the events only if given (a run log holds none)."""
+    if log.windows.size == 0 and log.wrench.size == 0:
+        raise EventFormatError("the run log holds no window and no F/T sample", path=log.path)
+    geometry = SensorGeometry(log.width or 240, log.height or 180)
+    origin = (int(log.windows["start_us"][0]) if log.windows.size
+              else int(log.wrench["t"][0]))
+    logger = _Logger(recording, geometry, window_us=log.window_us or 500,
+                     span_us=max(1, round(span_ms * 1000)), origin_us=origin)
+    logger.thresholds_from(ThresholdRow(int(r["t_us"]), float(r["raw"]), float(r["edge"]),
+                                        float(r["corner"]), float(r["sbias"]), float(r["floor"]))
+                           for r in log.thresholds)
+    if events is not None:
+        ev = events.events if hasattr(events, "events") else events
+        _log_events(logger, ev, labels)
+    logger.windows(log.windows)
+    sent = log.commands[log.commands["status"] != 1] if log.commands.size else log.commands
+    logger.commands(sent["t_us"], sent["force_pct"])
+    logger.wrench(log.wrench)
+    logger.finish()
+    recording.flush()
+
+
+@dataclass(frozen=True)
+class SimFolder:
+    """What :func:`read_sim_folder` found in an ``evslip simulate`` output folder."""
+
+    path: str
+    events: Any  # EventArray
+    truth: dict
+    truth_rows: np.ndarray
+    wrench: np.ndarray
+    sampling_s: float
+    gripper: Any
+    marker_size_mm: float | None
+    camera: Any  # (PlaneCamera: the marker's outline) or None
+
+
+@dataclass(frozen=True)
+class PlaneCamera:
+    """The simulated camera as ``truth.json`` describes it: the marker plane seen at
+    ``mm_per_pixel``, the optical axis at the sensor centre (:class:`evslip.sim.camera.
+    PinholeCamera`'s default)."""
+
+    mm_per_pixel: float
+    cx: float
+    cy: float
+
+    def project(self, x_mm, y_mm):
+        return (self.cx + np.asarray(x_mm) / self.mm_per_pixel,
+                self.cy + np.asarray(y_mm) / self.mm_per_pixel)
+
+
+def is_sim_folder(path: str | os.PathLike[str]) -> bool:
+    p = Path(os.fspath(path))
+    return p.is_dir() and (p / "events.h5").is_file() and (p / "truth.npz").is_file()
+
+
+def read_sim_folder(path: str | os.PathLike[str]) -> SimFolder:
+    """Read ``events.h5``, ``truth.json`` and ``truth.npz`` of a simulator output folder."""
+    from evslip.io import read_events
+    from evslip.sim.gripper import GripperParams
+
+    p = Path(os.fspath(path))
+    if not is_sim_folder(p):
+        raise ConfigError(f"{p} is not an 'evslip simulate' output folder (events.h5 and "
+                          "truth.npz expected)")
+    events = read_events(p / "events.h5")
+    truth: dict = {}
+    if (p / "truth.json").is_file():
+        with open(p / "truth.json", encoding="utf-8") as fh:
+            truth = json.load(fh)
+    with np.load(p / "truth.npz", allow_pickle=False) as z:
+        truth_rows, wrench = z["truth"], z["wrench"]
+    scenario = truth.get("scenario_config") or {}
+    sampling_s = (float(truth["sampling_us"][1]) * 1e-6
+                  if isinstance(truth.get("sampling_us"), list) and len(truth["sampling_us"]) == 2
+                  else float(scenario.get("sampling_s", 1.0)))
+    gripper = None
+    params = scenario.get("gripper")
+    if isinstance(params, Mapping):
+        try:
+            gripper = GripperParams(**params)
+        except (TypeError, ConfigError):
+            gripper = None
+    size = scenario.get("marker_size_mm")
+    cam = truth.get("camera") or {}
+    camera = None
+    if isinstance(cam.get("mm_per_pixel"), (int, float)) and cam["mm_per_pixel"] > 0:
+        g = events.geometry
+        camera = PlaneCamera(float(cam["mm_per_pixel"]), g.width / 2.0, g.height / 2.0)
+    return SimFolder(str(p), events, truth, truth_rows, wrench, sampling_s, gripper,
+                     None if size is None else float(size), camera)
+
+
+def log_sim_folder(recording: Any, folder: SimFolder, result: Any, *,
+                   span_ms: float = 20.0) -> None:
+    """Log a simulator output folder: its detection (as :func:`log_detection`) plus the truth
+    (true slip, displacement, actual force, the marker's outline)."""
+    events = folder.events
+    logger = _Logger(recording, events.geometry, window_us=result.window_us,
+                     span_us=max(1, round(span_ms * 1000)), origin_us=0,
+                     gripper=folder.gripper, camera=folder.camera,
+                     marker_size_mm=folder.marker_size_mm)
+    th = result.thresholds
+    logger.thresholds_from([ThresholdRow(int(result.sampling_us[1]), th.raw, th.edge, th.corner,
+                                         th.sbias, th.floor)])
+    logger.truth(folder.truth_rows)
+    _log_events(logger, events.events, result.labels)
+    logger.windows(detection_rows(result))
+    logger.wrench(folder.wrench)
+    logger.finish()
+    recording.flush()
+
+
+# -- reading a view back (tests, checks) ---------------------------------------------------------
+def read_rrd_scalars(path: str | os.PathLike[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The scalar series of an .rrd file, read with Rerun's own reader:
+    ``{entity: (time_us, values)}`` (``time`` timeline, microseconds from the origin), sorted
+    by time."""
+    _rr()
+    from rerun.chunk import RrdReader
+
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for chunk in RrdReader(os.fspath(path)).stream():
+        if chunk.is_static or "time" not in chunk.timeline_names:
+            continue
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" not in batch.schema.names:
+            continue
+        t = batch.column("time").cast("int64").to_numpy()  # duration[ns]
+        values = batch.column("Scalars:scalars").flatten().to_numpy()
+        parts.setdefault(chunk.entity_path.lstrip("/"), []).append((t // 1000, values))
+    out = {}
+    for entity, items in parts.items():
+        t = np.concatenate([a for a, _ in items])
+        v = np.concatenate([b for _, b in items])
+        order = np.argsort(t, kind="stable")
+        out[entity] = (t[order], v[order])
+    return out
+
+
+def read_rrd_states(path: str | os.PathLike[str]) -> dict[str, list[tuple[int, str]]]:
+    """The StateChange lanes of an .rrd file: ``{entity: [(time_us, state), ...]}``."""
+    _rr()
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list[tuple[int, str]]] = {}
+    for chunk in RrdReader(os.fspath(path)).stream():
+        if chunk.is_static or "time" not in chunk.timeline_names:
+            continue
+        batch = chunk.to_record_batch()
+        name = "StateChange:state"
+        if name not in batch.schema.names:
+            continue
+        t = batch.column("time").cast("int64").to_numpy() // 1000
+        states = batch.column(name).to_pylist()
+        lane = out.setdefault(chunk.entity_path.lstrip("/"), [])
+        lane.extend((int(a), (s[0] if s else "")) for a, s in zip(t, states))
+    for lane in out.values():
+        lane.sort(key=lambda item: item[0])
+    return out
+
+
+def read_rrd_images(path: str | os.PathLike[str], entity: str = "events"
+                    ) -> list[tuple[int, np.ndarray]]:
+    """The event images of an .rrd file: ``[(time_us, class-id image), ...]``."""
+    _rr()
+    from rerun.chunk import RrdReader
+
+    out = []
+    for chunk in RrdReader(os.fspath(path)).stream():
+        if chunk.is_static or chunk.entity_path.lstrip("/") != entity:
+            continue
+        batch = chunk.to_record_batch()
+        if "SegmentationImage:buffer" not in batch.schema.names:
+            continue
+        t = batch.column("time").cast("int64").to_numpy() // 1000
+        buffers = batch.column("SegmentationImage:buffer").to_pylist()
+        formats = batch.column("SegmentationImage:format").to_pylist()
+        for a, buf, fmt in zip(t, buffers, formats):
+            f = fmt[0]
+            img = np.frombuffer(bytes(buf[0]), dtype=np.uint8).reshape(f["height"], f["width"])
+            out.append((int(a), img))
+    out.sort(key=lambda item: item[0])
+    return out
+
+
+# -- evslip view PATH ----------------------------------------------------------------------------
+def is_runlog(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is an evslip run log (an HDF5 file with ``format = evslip-runlog``)."""
+    p = os.fspath(path)
+    if not os.path.isfile(p):
+        return False
+    with open(p, "rb") as fh:
+        if fh.read(8) != b"\x89HDF\r\n\x1a\n":
+            return False
+    import h5py
+
+    from evslip.runtime.runlog import FORMAT
+
+    try:
+        with h5py.File(p, "r") as fh:
+            return fh.attrs.get("format") == FORMAT
+    except OSError:
+        return False
+
+
+@dataclass(frozen=True)
+class DetectSettings:
+    """The detection of ``evslip view`` for a recording or a simulator folder (as ``evslip
+    detect``): approach, feature detector and preset, window, the sampling interval in seconds
+    from the first event (``None``: the simulator's truth, else 0-1 s), bias and floor."""
+
+    approach: str = "feature"
+    detector: str = "harris"
+    preset: str | None = "paper"
+    window_us: int = 500
+    sampling: tuple[float, float] | None = None
+    sbias: float = 0.1
+    floor: float = 1.0
+
+
+def view_path(path: str | os.PathLike[str], recording: Any, *,
+              settings: DetectSettings = DetectSettings(), span_ms: float = 20.0,
+              reader_options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Log what ``path`` holds into ``recording``: a simulator output folder, a run log, or any
+    recording evslip reads (detected with ``settings``). Returns a summary
+    (``kind``, and windows / episodes / thresholds where computed)."""
+    from evslip.detection.pipeline import detect
+
+    p = os.fspath(path)
+
+    def run_detect(events, sampling, wrench=None):
+        return detect(events, approach=settings.approach, detector=settings.detector,
+                      preset=settings.preset, window_us=settings.window_us, sampling=sampling,
+                      sbias=settings.sbias, floor=settings.floor, wrench=wrench)
+
+    if os.path.isdir(p):
+        folder = read_sim_folder(p)
+        sampling = settings.sampling or (0.0, folder.sampling_s)
+        result = run_detect(folder.events, sampling)
+        log_sim_folder(recording, folder, result, span_ms=span_ms)
+        return {"kind": "simulation", **_result_summary(result),
+                "true_slip_onsets_us": list(folder.truth.get("slip_onsets_us") or [])}
+    if is_runlog(p):
+        from evslip.runtime.runlog import read_runlog
+
+        log = read_runlog(p)
+        log_runlog(recording, log, span_ms=span_ms)
+        return {"kind": "runlog", "windows": int(log.windows.size),
+                "episodes": int(log.episodes.size), "commands": int(log.commands.size),
+                "status": log.status}
+    from evslip.io import detect_format, open_events
+
+    with open_events(p, **dict(reader_options or {})) as stream:
+        events = stream.read_all()
+    wrench = None
+    if detect_format(p).startswith("rosbag"):
+        from evslip.io.rosbag import read_wrench
+
+        try:
+            wrench = read_wrench(p)
+        except EventFormatError:  # no (single) F/T topic: the view goes without
+            wrench = None
+        if wrench is not None and not len(wrench):
+            wrench = None
+    result = run_detect(events, settings.sampling or (0.0, 1.0), wrench)
+    log_detection(recording, events, result, span_ms=span_ms, wrench=wrench)
+    return {"kind": "recording", **_result_summary(result)}
+
+
+def _result_summary(result: Any) -> dict[str, Any]:
+    th = result.thresholds
+    return {"windows": int(result.windows.n_windows), "episodes": len(result.episodes),
+            "slip_windows": int(np.count_nonzero(result.decisions.slip)),
+            "thresholds": th.to_json(), "origin_us": int(result.origin_us)}
