@@ -16,8 +16,8 @@ import numpy as np
 
 from evslip.errors import ConfigError
 from evslip.features.circles import CircleDetector
-from evslip.features.layout import NEVER
 from evslip.features.fast import _check_arcs
+from evslip.features.layout import NEVER
 
 
 @dataclass(frozen=True)
