@@ -1,4 +1,4 @@
-"""``evslip info``: describe an event recording (streaming)."""
+"""``evslip info``: describe an event recording (streaming) or an evslip run log."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import click
 
 from evslip.cli.checks import CHUNK_SIZE
 from evslip.cli.io_options import geometry_options, on_unsorted_option, open_stream, summarize
+from evslip.errors import ConfigError
 from evslip.io import DEFAULT_CHUNK_SIZE
 
 
@@ -21,7 +22,21 @@ from evslip.io import DEFAULT_CHUNK_SIZE
 @geometry_options
 def info(path: str, topic: str | None, as_json: bool, chunk_size: int, on_unsorted: str,
          width: int | None, height: int | None) -> None:
-    """Describe the event recording PATH: counts, time span, rate, sensor size, bag topics."""
+    """Describe the event recording PATH: counts, time span, rate, sensor size, bag topics;
+    or the run log PATH written by ``evslip run --log``: its source, task, stages, episodes,
+    commands, latency and faults."""
+    from evslip.runtime.runlog import is_runlog, read_runlog  # h5py only for info
+
+    if is_runlog(path):
+        given = [name for name, value in (("--topic", topic), ("--width", width),
+                                          ("--height", height)) if value is not None]
+        given += ["--on-unsorted"] if on_unsorted != "error" else []
+        if given:
+            raise ConfigError(f"{', '.join(given)} apply to event recordings; {path} is an "
+                              "evslip run log")
+        log = read_runlog(path)
+        click.echo(json.dumps(log.overview(), allow_nan=False) if as_json else log.describe())
+        return
     with open_stream(path, topic, chunk_size, width, height, on_unsorted) as stream:
         summary = summarize(stream, on_unsorted)
     if as_json:

@@ -272,6 +272,14 @@ class RunLog:
         return [(int(r["t_us"]), r["kind"].decode(), r["message"].decode("utf-8", "replace"))
                 for r in self.faults]
 
+    def overview(self) -> dict[str, Any]:
+        """What ``evslip info`` says of the run: :func:`runlog_overview`."""
+        return runlog_overview(self)
+
+    def describe(self) -> str:
+        """The overview as text: :func:`describe_runlog`."""
+        return describe_runlog(self.overview())
+
 
 def read_runlog(path: str | os.PathLike[str]) -> RunLog:
     """Read a run log written by :class:`RunLogWriter`.
@@ -305,3 +313,219 @@ def read_runlog(path: str | os.PathLike[str]) -> RunLog:
                       summary=attr_json("summary"), width=int(fh.attrs.get("width", 0)),
                       height=int(fh.attrs.get("height", 0)),
                       window_us=int(fh.attrs.get("window_us", 0)), **tables)
+
+
+# --------------------------------------------------------------------------- reading a run back
+#: The first bytes of every HDF5 file (at offset 0, or 512, 1024, ... after a user block).
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def is_runlog(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is an evslip run log (an HDF5 file whose ``format`` attribute says so).
+
+    Cheap: the HDF5 signature is looked for first, so a recording of another format is never
+    opened by h5py; an unreadable or foreign file is ``False``, never an error.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(_HDF5_SIGNATURE))
+    except OSError:
+        return False
+    if head != _HDF5_SIGNATURE:  # a user block before the signature: h5py decides
+        try:
+            if not h5py.is_hdf5(path):
+                return False
+        except (OSError, ValueError):
+            return False
+    try:
+        with h5py.File(path, "r") as fh:
+            return fh.attrs.get("format") == FORMAT
+    except (OSError, ValueError):
+        return False
+
+
+def _stage_name(code: int) -> str:
+    from evslip.runtime.stages import Stage  # (no circle: stages imports nothing of runtime)
+
+    try:
+        return Stage(int(code)).name
+    except ValueError:
+        return f"stage {int(code)}"
+
+
+def _finite(value: float) -> float | None:
+    """A float for JSON: ``None`` for NaN / inf (strict JSON has neither)."""
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with every NaN / inf float (e.g. in a task's JSON) made ``None``."""
+    if isinstance(value, float):
+        return _finite(value)
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value
+
+
+def _percentiles(values_us: np.ndarray) -> dict[str, Any]:
+    """n, p50, p99, max, mean of the finite values (microseconds); ``None`` without any."""
+    from evslip.runtime.latency import Percentiles
+
+    p = Percentiles.of(values_us)
+    return {"n": p.n, "p50_us": _finite(p.p50_us), "p99_us": _finite(p.p99_us),
+            "max_us": _finite(p.max_us), "mean_us": _finite(p.mean_us)}
+
+
+def runlog_overview(log: RunLog) -> dict[str, Any]:
+    """A JSON-ready summary of a run log, made from its tables (so also for a run that was
+    interrupted or crashed and wrote no ``summary`` attribute).
+
+    Keys: ``path``, ``kind`` (``"evslip-runlog"``), ``status``, ``source``, ``task``,
+    ``sensor``, ``window_us``, ``origin_us`` (start of the first window: the first event;
+    every ``*_s`` time is seconds from it, every ``*_us`` time absolute, as in the log),
+    ``windows``, ``stages`` (each with its start, end and the reason it was entered),
+    ``thresholds`` (the last calibration), ``episodes``, ``commands`` (count, failed,
+    retried, first / last, the largest force sent), ``latency`` (per-window processing,
+    window-end latency and command latency: n, p50, p99, max, mean; deadline misses as the
+    runtime counts them: a window's latency, or its processing time without a clock, over the
+    deadline), ``faults`` (count and count by kind), ``wrench_samples``.
+    """
+    w = log.windows
+    origin = int(w["start_us"][0]) if w.size else (int(log.stages["t_us"][0]) if
+                                                    log.stages.size else None)
+
+    def rel_s(t_us: int) -> float | None:
+        return None if origin is None else (int(t_us) - origin) * 1e-6
+
+    end_us = int(w["end_us"][-1]) if w.size else None
+    stages = []
+    for i, row in enumerate(log.stages):
+        nxt = int(log.stages["t_us"][i + 1]) if i + 1 < log.stages.size else None
+        t_us = int(row["t_us"])
+        stages.append({"stage": _stage_name(row["stage"]), "start_us": t_us,
+                       "start_s": rel_s(t_us), "end_us": nxt,
+                       "duration_s": None if nxt is None else (nxt - t_us) * 1e-6,
+                       "reason": row["reason"].decode("ascii", "replace")})
+
+    episodes = log.episode_list()
+    c = log.commands
+    sent = c[c["status"] != COMMAND_FAILED]
+
+    def command(row) -> dict[str, Any]:
+        return {"t_us": int(row["t_us"]), "t_s": rel_s(row["t_us"]),
+                "force_pct": _finite(row["force_pct"])}
+
+    # the deadline of the run (its summary), else the task's, else the window
+    latency_attr = log.summary.get("latency") if isinstance(log.summary, dict) else None
+    deadline = (latency_attr or {}).get("deadline_us") or log.task.get("deadline_us") \
+        or log.task.get("window_us") or log.window_us or 500
+    proc = w["processing_us"].astype(np.float64)
+    lat = w["latency_us"].astype(np.float64)
+    figure = np.where(np.isfinite(lat), lat, proc)
+    kinds: dict[str, int] = {}
+    for _, kind, _ in log.fault_list():
+        kinds[kind] = kinds.get(kind, 0) + 1
+    th = log.thresholds
+    return _strict({
+        "path": log.path, "kind": FORMAT, "status": log.status, "source": log.source,
+        "task": log.task, "sensor": {"width": log.width, "height": log.height},
+        "window_us": log.window_us, "origin_us": origin,
+        "windows": {"n": int(w.size), "end_us": end_us,
+                    "duration_s": None if end_us is None else (end_us - origin) * 1e-6,
+                    "slip": int(np.count_nonzero(w["slip"]))},
+        "stages": stages,
+        "thresholds": None if th.size == 0 else {
+            "t_us": int(th["t_us"][-1]), **{k: float(th[k][-1]) for k in
+                                             ("raw", "edge", "corner", "sbias", "floor")},
+            "n_windows": int(th["n_windows"][-1]), "calibrations": int(th.size)},
+        "episodes": {"n": len(episodes), "windows": sum(e.n_windows for e in episodes),
+                     "list": [{"start_us": e.start_us, "start_s": rel_s(e.start_us),
+                               "end_us": e.end_us, "n_windows": e.n_windows,
+                               "complete": e.complete} for e in episodes]},
+        "commands": {"n": int(c.size), "failed": int(np.count_nonzero(c["status"]
+                                                                       == COMMAND_FAILED)),
+                     "retried": int(np.count_nonzero(c["status"] == COMMAND_RETRIED)),
+                     "first": command(c[0]) if c.size else None,
+                     "last": command(c[-1]) if c.size else None,
+                     "max_force_pct": _finite(sent["force_pct"].max()) if sent.size else None},
+        "latency": {"deadline_us": float(deadline), "processing": _percentiles(proc),
+                    "latency": _percentiles(lat),
+                    "command_latency": _percentiles(c["latency_us"].astype(np.float64)),
+                    "deadline_misses": int(np.count_nonzero(figure > float(deadline)))},
+        "faults": {"n": int(log.faults.size), "by_kind": dict(sorted(kinds.items()))},
+        "wrench_samples": int(log.wrench.size),
+    })
+
+
+def describe_runlog(doc: Mapping[str, Any], *, max_listed: int = 10) -> str:
+    """Text of :func:`runlog_overview` (what ``evslip info`` prints): times in seconds from the
+    first window, its absolute time said once; at most ``max_listed`` episodes listed."""
+
+    def us(value: float | None) -> str:
+        return "-" if value is None else f"{value:.1f} us"
+
+    src, task = doc["source"], doc["task"]
+    where = src.get("path") or src.get("kind") or "?"
+    extra = ", ".join(f"{k} {v}" for k, v in src.items() if k not in ("path",)
+                      and isinstance(v, (str, int, float)))
+    detector = (f" ({task.get('detector')}, {task.get('preset')})" if task.get("detector")
+                and task.get("approach") != "baseline" else "")
+    lines = [f"file        {doc['path']} (evslip run log, status {doc['status']})",
+             f"source      {where}" + (f" ({extra})" if extra else ""),
+             f"task        {task.get('name', '?')}: {task.get('approach', '?')}{detector}, "
+             f"window {doc['window_us']} us",
+             f"sensor      {doc['sensor']['width']} x {doc['sensor']['height']}"]
+    if doc["origin_us"] is not None:
+        lines.append(f"times       seconds from the first window, t0 = {doc['origin_us']} us")
+    win = doc["windows"]
+    lines.append(f"windows     {win['n']:,}" + (f" over {win['duration_s']:.6f} s"
+                                               if win["duration_s"] is not None else "")
+                 + f", {win['slip']:,} slip")
+    lines.append(f"stages      {len(doc['stages'])} change(s)")
+    for st in doc["stages"]:
+        span = ("" if st["duration_s"] is None else f" for {st['duration_s']:.6f} s")
+        start = "-" if st["start_s"] is None else f"{st['start_s']:.6f} s"
+        lines.append(f"  {st['stage']:<11} from {start}{span} ({st['reason']})")
+    th = doc["thresholds"]
+    if th is not None:
+        lines.append(f"thresholds  raw {th['raw']:g}, edge {th['edge']:g}, corner "
+                     f"{th['corner']:g} (S_bias {th['sbias']:g}, floor {th['floor']:g}; "
+                     f"{th['n_windows']} sampling windows)")
+    ep = doc["episodes"]
+    lines.append(f"episodes    {ep['n']} ({ep['windows']} window(s))")
+    for e in ep["list"][:max_listed]:
+        lines.append(f"  {e['start_s']:.6f} s  {e['n_windows']} window(s)"
+                     + ("" if e["complete"] else "  (still on at the end)"))
+    if ep["n"] > max_listed:
+        lines.append(f"  ... {ep['n'] - max_listed} more")
+    cm = doc["commands"]
+    text = f"commands    {cm['n']} ({cm['failed']} failed, {cm['retried']} retried)"
+    if cm["n"]:
+        def one(c: Mapping[str, Any]) -> str:
+            force = "-" if c["force_pct"] is None else f"{c['force_pct']:.1f} %"
+            return f"{c['t_s']:.6f} s {force}"
+
+        most = cm["max_force_pct"]
+        text += (f": first {one(cm['first'])}, last {one(cm['last'])}, max "
+                 + ("-" if most is None else f"{most:.1f} %"))
+    lines.append(text)
+    lat = doc["latency"]
+    p = lat["processing"]
+    text = (f"latency     processing p50 {us(p['p50_us'])}, p99 {us(p['p99_us'])}, max "
+            f"{us(p['max_us'])} over {p['n']} windows")
+    if lat["latency"]["n"]:
+        q = lat["latency"]
+        text += (f"; window end -> result p50 {us(q['p50_us'])}, p99 {us(q['p99_us'])}, "
+                 f"max {us(q['max_us'])}")
+    lines.append(text + f"; {lat['deadline_misses']} deadline misses "
+                        f"(> {lat['deadline_us']:g} us)")
+    faults = doc["faults"]
+    lines.append(f"faults      {faults['n']}" + (": " + ", ".join(
+        f"{kind} {n}" for kind, n in faults["by_kind"].items()) if faults["n"] else ""))
+    if doc["wrench_samples"]:
+        lines.append(f"F/T         {doc['wrench_samples']:,} samples")
+    return "\n".join(lines)
