@@ -264,9 +264,16 @@ class _Source:
     def chunks(self) -> Iterator[np.ndarray]:
         """Structured event arrays, each sorted and inside the sensor (a caller's chunks are
         checked: a reader's and an EventArray's are already)."""
+        t_last = None
         for k, chunk in enumerate(self._chunks):
             if self._check:
                 chunk = self._checked(k, chunk)
+                if chunk.shape[0]:
+                    if t_last is not None and int(chunk["t"][0]) < t_last:
+                        raise DetectionError(f"chunk {k} starts at t={int(chunk['t'][0])} us, "
+                                             f"before the previous chunk's last event at "
+                                             f"t={t_last} us (chunks must be in time order)")
+                    t_last = int(chunk["t"][-1])
             yield chunk
 
     def _checked(self, k: int, chunk: Any) -> np.ndarray:
