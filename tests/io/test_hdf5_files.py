@@ -84,7 +84,7 @@ def test_foreign_layouts(tmp_path):
         h["ms_to_idx"] = np.zeros(3, dtype=np.uint64)
     ea = read_events(f)
     np.testing.assert_array_equal(ea.events, ev)
-    assert ea.geometry == DAVIS240C and ea.metadata["layout"] == "other"
+    assert ea.geometry == DAVIS240C and ea.metadata["layout"] == "dsec"
     # a compound /CD/events as Prophesee writes it (uncompressed here)
     c = tmp_path / "cd.h5"
     comp = np.zeros(ev.shape[0], dtype=[("x", "<u2"), ("y", "<u2"), ("p", "<i2"), ("t", "<i8")])

@@ -14,6 +14,7 @@ from evslip.cli.io_options import (
     progress_bar,
     tracked,
 )
+from evslip.errors import ConfigError
 from evslip.io import DEFAULT_CHUNK_SIZE, write_events
 from evslip.io.atomic import check_interrupt, deferred_interrupts
 from evslip.io.open import WRITE_FORMATS, write_format
@@ -28,12 +29,16 @@ from evslip.io.open import WRITE_FORMATS, write_format
 @click.option("--format", "fmt", default=None,
               type=click.Choice(list(WRITE_FORMATS)),
               help="Output format (default: from DST's extension; a path ending in / is a ROS 2 bag).")
+@click.option("--layout", type=click.Choice(["evslip", "dsec"]), default=None,
+              help="HDF5 output only: evslip's layout (default) or DSEC's (/events with t after "
+                   "/t_offset, /ms_to_idx).")
 @click.option("--width", type=click.IntRange(min=1), default=None, help="Sensor width of SRC.")
 @click.option("--height", type=click.IntRange(min=1), default=None, help="Sensor height of SRC.")
 @on_unsorted_option
 @overwrite_option
 def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | None,
-            width: int | None, height: int | None, on_unsorted: str, overwrite: bool) -> None:
+            layout: str | None, width: int | None, height: int | None, on_unsorted: str,
+            overwrite: bool) -> None:
     """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, .aedat4, ROS 2 folder),
     streaming.
 
@@ -42,6 +47,10 @@ def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | N
     out_format = write_format(dst, fmt)
     check_outputs({"DST": dst}, inputs={"SRC": src}, overwrite=overwrite, kinds={"DST": "any"})
     options = {"overwrite": True} if overwrite and out_format.startswith("rosbag") else {}
+    if layout is not None:
+        if out_format != "hdf5":
+            raise ConfigError(f"--layout applies to HDF5 output; {dst} is {out_format}")
+        options["layout"] = layout
     # Ctrl-C is taken between chunks (never inside h5py's callbacks, where it would be lost)
     with deferred_interrupts():
         with open_stream(src, topic, chunk_size, width, height, on_unsorted) as stream:

@@ -17,18 +17,42 @@ entries plus at most one index step of ``t`` to search). The writer keeps it at 
 ``MAX_INDEX_ENTRIES = 2**18`` entries long: a recording whose span would need more (two events
 3 days apart: 2.6e8 entries of 1 ms, 2 GB) gets the finest coarser step that fits, a
 power-of-two multiple of ``index_step_us``. The index (and the memory to write it) is then at
-most 2 MiB, never following the time the events span, and the same for any chunking. Other
-layouts read (never written):
-four 1-D datasets ``t, x, y, p`` (aliases ``ts``/``timestamp``, ``pol``/``polarity``) in
-``/events``, at the root or in ``/CD/events``, with DSEC's ``/t_offset`` added when present;
-or one compound dataset ``/events`` or ``/CD/events`` with those fields (Prophesee's
-Metavision HDF5 stores it with the ECF codec, which plain h5py cannot decode: that is reported
-as an :class:`EventFormatError` naming the missing filter).
+most 2 MiB, never following the time the events span, and the same for any chunking.
+
+Others' layouts read, detected from the datasets present (``metadata["layout"]`` names it):
+
+``dsec``
+    ``/events/{x,y,t,p}`` with ``t`` in microseconds after the root dataset ``/t_offset``
+    (added), and ``/ms_to_idx`` (``ms_to_idx[k]``: the first event with ``t >= k`` ms after
+    ``t_offset``), which time slices use as the evslip layout uses its index. Also written:
+    ``write_hdf5(..., layout="dsec")``.
+``metavision``
+    Prophesee's compound ``/CD/events`` (``x, y, p, t``), the sensor size from the root
+    attribute ``geometry`` (``"1280x720"``). Metavision compresses it with its ECF codec
+    (HDF5 filter 0x8ECF), which needs Prophesee's plugin (see below).
+``v2e``
+    ``/events`` as one (N, 4) array of ``t_us, x, y, p``.
+``mvsec``
+    ``/davis/left/events`` as one (N, 4) float64 array of ``x, y, t_s, p`` (seconds; ``p``
+    -1 / 1); the left camera.
+``other``
+    four 1-D datasets ``t, x, y, p`` (aliases ``ts``/``timestamp``, ``pol``/``polarity``) in
+    ``/events``, at the root or in ``/CD/events``; or one compound dataset ``/events`` or
+    ``/CD/events`` with those fields.
+
+Without ``width``/``height`` (or ``sensor_width``/``sensor_height``, or Metavision's
+``geometry``) attributes, the sensor is inferred from the events (``docs/formats.md``).
+
+Compression filters h5py does not build in (Blosc, LZ4, Zstd, Bitshuffle... as DSEC uses):
+``hdf5plugin`` is imported when a dataset needs one and it is installed (the ``hdf5`` extra);
+otherwise the error names the filter and the fix (``pip install 'evslip[hdf5]'``), instead of
+HDF5's "can't open directory /usr/local/hdf5/lib/plugin".
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Iterator
 from typing import Any
 
@@ -67,15 +91,66 @@ DEFAULT_INDEX_STEP_US = 1000
 #: chunked, and its size and the memory to write it never follow the span.
 MAX_INDEX_ENTRIES = 1 << 18
 _INDEX_BLOCK = 1 << 16  # index entries computed and written at once
+#: Values of the writers' ``layout`` option.
+WRITE_LAYOUTS = ("evslip", "dsec")
+#: DSEC: events per ``ms_to_idx`` entry step, and the dtypes of its datasets (t is uint32
+#: microseconds after ``t_offset``: a DSEC file spans at most 2**32 us, 71.6 min).
+DSEC_STEP_US = 1000
+DSEC_DTYPES = {"t": np.uint32, "x": np.uint16, "y": np.uint16, "p": np.uint8}
+#: (N, 4) event tables of others: where, column order, time unit (None: integer us).
+_TABLES = (("events", "txyp", None, "v2e"), ("davis/left/events", "xytp", "s", "mvsec"))
+#: HDF5 filters h5py does not build in, by id: what ``hdf5plugin`` provides, and Prophesee's ECF.
+PLUGIN_FILTERS = {32001: "Blosc", 32026: "Blosc2", 32004: "LZ4", 32008: "Bitshuffle",
+                  32015: "Zstd", 307: "BZip2", 32013: "ZFP", 32017: "SZ", 32024: "SZ3",
+                  32018: "FCIDECOMP", 32028: "SPERR", 32033: "HTJ2K"}
+ECF_FILTER = 0x8ECF
 _H5_ERRORS = (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError)
 
 
 def _h5_problem(exc: BaseException) -> str:
     text = str(exc)
-    if "filter" in text.lower():
-        return (f"{text} (this file needs an HDF5 compression plugin h5py does not have; "
-                "Prophesee files use the ECF codec: convert them with Metavision first)")
+    if "filter" in text.lower() or "plugin" in text.lower():
+        return (f"{text} (this file needs an HDF5 compression plugin h5py does not have: "
+                f"{_FILTER_FIX})")
     return f"{type(exc).__name__}: {text}"
+
+
+_FILTER_FIX = "pip install 'evslip[hdf5]' (hdf5plugin) for Blosc, LZ4, Zstd, Bitshuffle..."
+_ECF_FIX = ("Prophesee's ECF codec is not in hdf5plugin: install its HDF5 plugin "
+            "(github.com/prophesee-ai/hdf5_ecf, also in Metavision SDK / OpenEB) and set "
+            "HDF5_PLUGIN_PATH to its folder, or convert the file to RAW with Metavision")
+
+
+def _load_hdf5plugin() -> bool:
+    """Import ``hdf5plugin`` (it registers its filters with HDF5); ``False`` if absent."""
+    try:
+        import hdf5plugin  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def missing_filter(ds: h5py.Dataset) -> str | None:
+    """Why ``ds`` cannot be decoded here (a filter HDF5 does not have, with the fix), or
+    ``None``. Loads ``hdf5plugin`` first when a filter is missing and it is installed."""
+    plist = ds.id.get_create_plist()
+    for k in range(plist.get_nfilters()):
+        code, _, _, name = plist.get_filter(k)
+        if h5py.h5z.filter_avail(code) or (_load_hdf5plugin() and h5py.h5z.filter_avail(code)):
+            continue
+        label = name.decode("ascii", "replace") if isinstance(name, bytes) else str(name)
+        label = PLUGIN_FILTERS.get(code, "ECF" if code == ECF_FILTER else "") or label
+        if code == ECF_FILTER:
+            fix = _ECF_FIX
+        elif code in PLUGIN_FILTERS:
+            fix = ("pip install 'evslip[hdf5]' (hdf5plugin)" if not _load_hdf5plugin()
+                   else "this hdf5plugin lacks it: upgrade it (pip install -U hdf5plugin)")
+        else:
+            fix = ("an HDF5 plugin for it, in a folder named by HDF5_PLUGIN_PATH "
+                   "(hdf5plugin has Blosc, LZ4, Zstd...: pip install 'evslip[hdf5]')")
+        return (f"dataset {ds.name} is compressed with HDF5 filter {code} ({label or 'unnamed'}), "
+                f"which is not available here; to read it: {fix}")
+    return None
 
 
 class Hdf5Reader(EventStream):
@@ -92,7 +167,7 @@ class Hdf5Reader(EventStream):
         smallest standard sensor holding the events (a first pass over the file).
     time_unit:
         Unit of the time field for others' layouts with floating-point time (integer times
-        are microseconds).
+        are microseconds; MVSEC's are seconds unless this says otherwise).
     t_start_us, t_end_us:
         Read only events with ``t_start_us <= t < t_end_us`` (uses the time index when the
         file has one, else a binary search on ``t``).
@@ -139,6 +214,8 @@ class Hdf5Reader(EventStream):
         self.layout = "other"
         self._compound = None
         self._columns: dict[str, h5py.Dataset] | None = None
+        self._table: h5py.Dataset | None = None
+        self._table_unit: str | None = None
         self._t_offset = 0
         self._index = None
         attrs_sources = [f.attrs]
@@ -159,12 +236,26 @@ class Hdf5Reader(EventStream):
             elif isinstance(group, h5py.Dataset) and group.dtype.names is not None:
                 self._compound = group
                 self._compound_fields = self._compound_names(group)
+                if where == "CD/events":
+                    self.layout = "metavision"
                 break
-        if self._columns is None and self._compound is None:
+        if self._columns is None and self._compound is None and self.layout != "evslip":
+            for where, order, unit, name in _TABLES:
+                ds = f.get(where)
+                if isinstance(ds, h5py.Dataset) and ds.dtype.names is None:
+                    if len(ds.shape) != 2 or ds.shape[1] != 4:
+                        raise EventFormatError(f"dataset {ds.name} has shape {ds.shape}; a "
+                                               f"{name} event table is (N, 4) ({', '.join(order)})",
+                                               path=self.path)
+                    self._table, self._table_unit, self.layout = ds, unit, name
+                    self._table_cols = {r: order.index(r) for r in "txyp"}
+                    break
+        if self._columns is None and self._compound is None and self._table is None:
             names: list[str] = []
             f.visit(names.append)
             raise EventFormatError("no event datasets found (looked for t, x, y, p in /events, "
-                                   f"/ and /CD/events); the file holds: {', '.join(names[:20]) or 'nothing'}",
+                                   "/ and /CD/events, an (N, 4) /events or /davis/left/events); "
+                                   f"the file holds: {', '.join(names[:20]) or 'nothing'}",
                                    path=self.path)
         if self._columns is not None:
             lengths = {r: ds.shape for r, ds in self._columns.items()}
@@ -174,9 +265,8 @@ class Hdf5Reader(EventStream):
             self._n = int(self._columns["t"].shape[0])
             self._labels = {r: f"dataset {ds.name}" for r, ds in self._columns.items()}
             dtypes = {r: ds.dtype for r, ds in self._columns.items()}
-            for ds in self._columns.values():
-                self._check_virtual(ds)
-        else:
+            datasets = list(self._columns.values())
+        elif self._compound is not None:
             if len(self._compound.shape) != 1:
                 raise EventFormatError(f"compound event dataset has shape {self._compound.shape}",
                                        path=self.path)
@@ -184,7 +274,18 @@ class Hdf5Reader(EventStream):
             self._labels = {r: f"dataset {self._compound.name}, field {n!r}"
                             for r, n in self._compound_fields.items()}
             dtypes = {r: self._compound.dtype.fields[n][0] for r, n in self._compound_fields.items()}
-            self._check_virtual(self._compound)
+            datasets = [self._compound]
+        else:
+            self._n = int(self._table.shape[0])
+            self._labels = {r: f"dataset {self._table.name}, column {i} ({r})"
+                            for r, i in self._table_cols.items()}
+            dtypes = dict.fromkeys("txyp", self._table.dtype)
+            datasets = [self._table]
+        for ds in datasets:
+            self._check_virtual(ds)
+            problem = missing_filter(ds)
+            if problem is not None:
+                raise EventFormatError(problem, path=self.path)
         # every dtype is checked before anything is read: a string, compound, reference or
         # bool t (and so on) is refused here, naming the dataset, never cast
         for role, dt in dtypes.items():
@@ -194,17 +295,16 @@ class Hdf5Reader(EventStream):
         # the evslip layout in its own dtypes is read by plain assignment
         self._native = self.layout == "evslip" and all(
             dtypes[r] == EVENT_DTYPE[r] for r in "txyp")
-        if self.layout != "evslip" and "t_offset" in f and isinstance(f["t_offset"], h5py.Dataset):
-            self._t_offset = self._integer_value(f["t_offset"][()], "dataset /t_offset")  # DSEC
+        if self.layout != "evslip" and self._columns is not None and (
+                isinstance(f.get("t_offset"), h5py.Dataset)
+                or isinstance(f.get("ms_to_idx"), h5py.Dataset)):
+            self.layout = "dsec"
+            if isinstance(f.get("t_offset"), h5py.Dataset):
+                self._t_offset = self._integer_value(f["t_offset"][()], "dataset /t_offset")
         if self.layout == "evslip":
             idx = f.get("events/time_index")
             if isinstance(idx, h5py.Dataset) and idx.shape and idx.shape[0] > 0:
-                if len(idx.shape) != 1 or idx.dtype.kind not in "iu":
-                    raise EventFormatError(f"dataset {idx.name} has shape {idx.shape} and dtype "
-                                           f"{idx.dtype}; a time index is 1-D integers",
-                                           path=self.path)
-                self._check_virtual(idx)
-                self._index = idx
+                self._use_index(idx)
                 for key in ("t_origin_us", "step_us"):
                     if key not in idx.attrs:
                         raise EventFormatError(f"dataset {idx.name} has no attribute {key!r}",
@@ -215,19 +315,45 @@ class Hdf5Reader(EventStream):
                                                  f"attribute {idx.name}.step_us")
                 if self._step <= 0:
                     raise EventFormatError(f"time index step {self._step} us", path=self.path)
+        elif self.layout == "dsec":
+            idx = f.get("ms_to_idx")
+            if isinstance(idx, h5py.Dataset) and idx.shape and idx.shape[0] > 0:
+                self._use_index(idx)
+                self._t_origin, self._step = self._t_offset, DSEC_STEP_US
         if self._geometry is None:
-            for attrs in attrs_sources:
-                for wk, hk in (("width", "height"), ("sensor_width", "sensor_height")):
-                    if wk in attrs and hk in attrs:
-                        try:
-                            self._geometry = geometry_from_values(attrs[wk], attrs[hk])
-                        except ValueError as exc:
-                            raise EventFormatError(f"bad sensor size attributes {wk}={attrs[wk]!r}, "
-                                                   f"{hk}={attrs[hk]!r}: {exc}",
-                                                   path=self.path) from None
-                        break
-                if self._geometry is not None:
-                    break
+            self._geometry = self._geometry_attrs(attrs_sources)
+
+    def _use_index(self, idx: h5py.Dataset) -> None:
+        if len(idx.shape) != 1 or idx.dtype.kind not in "iu":
+            raise EventFormatError(f"dataset {idx.name} has shape {idx.shape} and dtype "
+                                   f"{idx.dtype}; a time index is 1-D integers", path=self.path)
+        self._check_virtual(idx)
+        self._index = idx
+
+    def _geometry_attrs(self, sources: list) -> SensorGeometry | None:
+        """The sensor size written in the file: ``width``/``height`` (or ``sensor_width``/
+        ``sensor_height``) attributes, or Metavision's ``geometry`` attribute ``"WxH"``."""
+        for attrs in sources:
+            for wk, hk in (("width", "height"), ("sensor_width", "sensor_height")):
+                if wk in attrs and hk in attrs:
+                    try:
+                        return geometry_from_values(attrs[wk], attrs[hk])
+                    except ValueError as exc:
+                        raise EventFormatError(f"bad sensor size attributes {wk}={attrs[wk]!r}, "
+                                               f"{hk}={attrs[hk]!r}: {exc}",
+                                               path=self.path) from None
+            if "geometry" in attrs:
+                raw = attrs["geometry"]
+                text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+                m = re.fullmatch(r"\s*(\d+)\s*x\s*(\d+)\s*", text)
+                try:
+                    if m is None:
+                        raise ValueError("not 'WIDTHxHEIGHT'")
+                    return geometry_from_values(int(m.group(1)), int(m.group(2)))
+                except ValueError as exc:
+                    raise EventFormatError(f"bad sensor size attribute geometry={raw!r}: {exc}",
+                                           path=self.path) from None
+        return None
 
     def _integer_value(self, value: Any, what: str) -> int:
         """One integer (an integral float too) read from the file, else an EventFormatError."""
@@ -313,6 +439,9 @@ class Hdf5Reader(EventStream):
             if self._columns is not None:
                 c = self._columns
                 t, x, y, p = (c[r][i:j] for r in "txyp")
+            elif self._table is not None:
+                block = self._table[i:j]
+                t, x, y, p = (block[:, self._table_cols[r]] for r in "txyp")
             else:
                 block = self._compound[i:j]
                 t, x, y, p = (block[self._compound_fields[r]] for r in "txyp")
@@ -334,8 +463,9 @@ class Hdf5Reader(EventStream):
             return out
         # the evslip layout in other dtypes is microseconds; others' layouts may say a unit
         evslip = self.layout == "evslip"
-        events = convert_columns(t, x, y, p, None if evslip else self.time_unit, self.path, i,
-                          self._labels, unit_hint=not evslip)
+        unit = None if evslip else (self.time_unit or self._table_unit)
+        events = convert_columns(t, x, y, p, unit, self.path, i, self._labels,
+                                 unit_hint=not evslip)
         if self._t_offset:
             tt = events["t"]
             bad = (tt > INT64_MAX - self._t_offset if self._t_offset > 0
@@ -364,9 +494,9 @@ class Hdf5Reader(EventStream):
             last_k = self._index.shape[0] - 1
             if k < 0:
                 return 0
-            if k > last_k:
-                return self._n
-            lo = int(self._index[k])
+            # (past the last entry: from it to the end; an index shorter than the events, as
+            # a DSEC ms_to_idx may be, then still gives the right answer)
+            lo = int(self._index[min(k, last_k)])
             hi = int(self._index[k + 1]) if k + 1 <= last_k else self._n
             if not 0 <= lo <= hi <= self._n:
                 raise EventFormatError(f"time index entry {k} is inconsistent", path=self.path)
@@ -480,18 +610,30 @@ class Hdf5Writer:
     index_step_us:
         Step of the time index (made coarser, by powers of two, when the recording's span
         would need more than :data:`MAX_INDEX_ENTRIES` entries).
+    layout:
+        ``"evslip"`` (default, above) or ``"dsec"``: DSEC's ``/events/{p,t,x,y}`` (``t``
+        uint32 microseconds after the root dataset ``/t_offset``, the first time floored to
+        the millisecond; so at most 71.6 min of events), ``/ms_to_idx`` (one entry per
+        millisecond, never coarsened), and ``width``/``height`` root attributes (DSEC's own
+        files have none; its tools ignore them). Read back by DSEC's scripts (h5py) and evslip.
     """
 
     def __init__(self, path: str | os.PathLike[str], geometry: SensorGeometry, *,
                  compression: str | None = "gzip", compression_level: int = 1,
                  chunk_events: int = DEFAULT_CHUNK_EVENTS,
-                 index_step_us: int = DEFAULT_INDEX_STEP_US) -> None:
+                 index_step_us: int = DEFAULT_INDEX_STEP_US, layout: str = "evslip") -> None:
         if compression not in ("gzip", "lzf", None):
             raise ConfigError(f"compression={compression!r} must be 'gzip', 'lzf' or None")
         if int(index_step_us) <= 0 or int(chunk_events) <= 0:
             raise ConfigError("index_step_us and chunk_events must be positive")
+        if layout not in WRITE_LAYOUTS:
+            raise ConfigError(f"layout={layout!r} is not one of {', '.join(WRITE_LAYOUTS)}")
+        if layout == "dsec" and int(index_step_us) != DSEC_STEP_US:
+            raise ConfigError(f"layout='dsec' indexes by the millisecond (ms_to_idx): "
+                              f"index_step_us={index_step_us} does not apply")
         self.path = os.fspath(path)
         self.geometry = geometry
+        self.layout = layout
         self.step = int(index_step_us)
         # checks the target; h5py writes a new file in a private folder (evslip.io.atomic)
         self._out = Output(self.path, kind="file")
@@ -503,8 +645,9 @@ class Hdf5Writer:
             reason = os.strerror(exc.errno) if exc.errno else _h5_problem(exc)
             raise ConfigError(f"cannot create {self.path}: {reason}") from None
         f = self._f
-        f.attrs["format"] = FORMAT_TAG
-        f.attrs["version"] = LAYOUT_VERSION
+        if layout == "evslip":
+            f.attrs["format"] = FORMAT_TAG
+            f.attrs["version"] = LAYOUT_VERSION
         f.attrs["width"] = geometry.width
         f.attrs["height"] = geometry.height
         g = f.create_group("events")
@@ -513,10 +656,15 @@ class Hdf5Writer:
             opts.update(compression=compression, shuffle=True)
             if compression == "gzip":
                 opts["compression_opts"] = int(compression_level)
-        self._ds = {r: g.create_dataset(r, shape=(0,), dtype=EVENT_DTYPE[r], **opts) for r in "txyp"}
-        self._index = g.create_dataset("time_index", shape=(0,), dtype=np.int64,
-                                       chunks=(4096,), maxshape=(None,))
-        self._index.attrs["step_us"] = self.step
+        dtypes = DSEC_DTYPES if layout == "dsec" else {r: EVENT_DTYPE[r] for r in "txyp"}
+        self._ds = {r: g.create_dataset(r, shape=(0,), dtype=dtypes[r], **opts) for r in "txyp"}
+        if layout == "dsec":
+            self._index = f.create_dataset("ms_to_idx", shape=(0,), dtype=np.uint64,
+                                           chunks=(4096,), maxshape=(None,))
+        else:
+            self._index = g.create_dataset("time_index", shape=(0,), dtype=np.int64,
+                                           chunks=(4096,), maxshape=(None,))
+            self._index.attrs["step_us"] = self.step
         self.n = 0
         self._next_k = 0
         self._origin: int | None = None
@@ -536,10 +684,23 @@ class Hdf5Writer:
             t0 = int(t[0])
             origin = t0 - t0 % self.step  # floored
             self._origin = origin if origin >= INT64_MIN else t0
-            self._index.attrs["t_origin_us"] = self._origin
+            if self.layout == "dsec":
+                self._f.create_dataset("t_offset", data=np.int64(self._origin))
+            else:
+                self._index.attrs["t_origin_us"] = self._origin
+        columns = {r: chunk[r] for r in "txyp"}
+        if self.layout == "dsec":
+            rel = t - np.int64(self._origin)  # >= 0: sorted, origin <= first t
+            if int(rel[-1]) > np.iinfo(np.uint32).max:
+                k = int(np.searchsorted(rel, np.iinfo(np.uint32).max, side="right"))
+                raise ConfigError(f"cannot write {self.path} as DSEC: event {self.n + k} is "
+                                  f"{int(rel[k])} us after t_offset={self._origin}; DSEC's t "
+                                  "is uint32 microseconds (at most 71.6 min after the first "
+                                  "event)")
+            columns["t"] = rel
         for r, ds in self._ds.items():
             ds.resize((self.n + m,))
-            ds[self.n:] = chunk[r]
+            ds[self.n:] = columns[r]
         self._extend_index(t)
         self.n += m
         self._last_t = int(t[-1])
@@ -548,7 +709,7 @@ class Hdf5Writer:
         """Index entries up to the chunk's last event: at most ``MAX_INDEX_ENTRIES`` (the
         finest power-of-two multiple of the step that fits; the same for any chunking)."""
         span = int(t[-1]) - self._origin
-        if span // self.step + 1 > MAX_INDEX_ENTRIES:
+        if span // self.step + 1 > MAX_INDEX_ENTRIES and self.layout == "evslip":
             r = 2
             while span // (self.step * r) + 1 > MAX_INDEX_ENTRIES:
                 r *= 2
@@ -612,11 +773,13 @@ class Hdf5Writer:
 def write_hdf5(path: str | os.PathLike[str], chunks: Iterable[np.ndarray], *,
                geometry: SensorGeometry, compression: str | None = "gzip",
                compression_level: int = 1, chunk_events: int = DEFAULT_CHUNK_EVENTS,
-               index_step_us: int = DEFAULT_INDEX_STEP_US) -> None:
-    """Write event chunks to an evslip-layout HDF5 file (see :class:`Hdf5Writer`)."""
+               index_step_us: int = DEFAULT_INDEX_STEP_US, layout: str = "evslip") -> None:
+    """Write event chunks to an HDF5 file, evslip's layout or ``layout="dsec"`` (see
+    :class:`Hdf5Writer`)."""
     if geometry is None:
         raise ConfigError("write_hdf5 needs geometry=SensorGeometry(width, height)")
     with Hdf5Writer(path, geometry, compression=compression, compression_level=compression_level,
-                    chunk_events=chunk_events, index_step_us=index_step_us) as writer:
+                    chunk_events=chunk_events, index_step_us=index_step_us,
+                    layout=layout) as writer:
         for chunk in chunks:
             writer.append(chunk)
