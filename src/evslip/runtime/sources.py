@@ -16,11 +16,13 @@ reached it, used for the latency figures.
   arrives for ``stall_timeout_s`` it still advances time, so windows close on time.
 - :class:`RosTopicSource`: a ROS 1 ``dvs_msgs/EventArray`` topic (raw bytes decoded with numpy)
   into a :class:`QueueSource`.
-- :class:`DvCameraSource` (iniVation cameras through ``dv-processing``) and
-  :class:`NeuromorphicDriversSource` (Prophesee and iniVation through ``neuromorphic-drivers``):
-  optional packages, not dependencies of evslip; a missing package is a
-  :class:`~evslip.errors.MissingDependencyError`, a missing camera a
-  :class:`~evslip.errors.SourceError`, both with a plain message.
+- :class:`~evslip.runtime.dv_sources.DvCameraSource` (iniVation cameras through
+  ``dv-processing`` 2.x), :class:`~evslip.runtime.dv_sources.DvNetworkSource` (DV's TCP event
+  stream, ``dv+tcp://HOST:PORT``), both in :mod:`evslip.runtime.dv_sources` and importable from
+  here, and :class:`NeuromorphicDriversSource` (Prophesee and iniVation through
+  ``neuromorphic-drivers``): optional packages, not dependencies of evslip; a missing package is
+  a :class:`~evslip.errors.MissingDependencyError`, a missing camera a
+  :class:`~evslip.errors.SourceError`, both with a plain message (see ``docs/live-sources.md``).
 """
 
 from __future__ import annotations
@@ -337,6 +339,9 @@ class QueueSource:
         self._closed = threading.Event()
         self.clock = None
         self.stalls = 0
+        #: Why the stream ended, for the user (set by sources whose input can stop by itself:
+        #: a camera unplugged, a network writer gone), ``None`` while it runs.
+        self.end_reason: str | None = None
 
     def put(self, events: np.ndarray, wrench: np.ndarray | None = None) -> None:
         """Hand over a chunk of events (and/or F/T rows). On a full bounded queue this waits
@@ -460,100 +465,137 @@ class RosTopicSource(QueueSource):
         super().close()
 
 
-class DvCameraSource(QueueSource):
-    """A live iniVation camera through ``dv-processing`` (``pip install dv-processing``).
+#: The fields of neuromorphic-drivers' polarity events (``packet.polarity_events``): ``t`` us,
+#: ``x``, ``y``, ``on`` (bool).
+ND_EVENT_FIELDS = ("t", "x", "y", "on")
 
-    A reader thread pulls event batches (``CameraCapture.getNextEventBatch``) into the queue.
-    """
 
-    def __init__(self, camera_name: str = "", *, stall_timeout_s: float | None = 0.05) -> None:
-        try:
-            import dv_processing as dv
-        except ImportError as exc:
-            raise MissingDependencyError("live iniVation cameras", "dv", "dv-processing") from exc
-        try:
-            self._capture = dv.io.CameraCapture(camera_name)
-        except Exception as exc:  # the library raises RuntimeError subclasses of its own
-            raise SourceError(f"no iniVation camera could be opened"
-                              f"{' named ' + repr(camera_name) if camera_name else ''}: {exc}"
-                              ) from exc
-        if not self._capture.isEventStreamAvailable():
-            raise SourceError("the iniVation camera gives no event stream")
-        width, height = self._capture.getEventResolution()
-        super().__init__(SensorGeometry(int(width), int(height)), stall_timeout_s=stall_timeout_s,
-                         metadata={"format": "dv-camera",
-                                   "camera": self._capture.getCameraName()})
-        self._thread = threading.Thread(target=self._read, daemon=True, name="dv-camera")
-        self._thread.start()
-
-    def _read(self) -> None:
-        origin = None
-        while not self.closed and self._capture.isRunning():
-            batch = self._capture.getNextEventBatch()
-            if batch is None or batch.size() == 0:
-                time.sleep(0.0002)
-                continue
-            raw = batch.numpy()
-            events = np.empty(raw.shape[0], dtype=EVENT_DTYPE)
-            if origin is None:
-                origin = int(raw["timestamp"][0])
-            events["t"] = raw["timestamp"].astype(np.int64) - origin
-            events["x"], events["y"] = raw["x"], raw["y"]
-            events["p"] = raw["polarity"].astype(np.int8)
-            self.put(events)
-        self.close()
+def pick_nd_device(listed: list[Any], serial: str | None) -> Any:
+    """The device to open among ``neuromorphic_drivers.list_devices()``: the first usable one,
+    or the one with ``serial``; :class:`~evslip.errors.SourceError` saying what was found
+    otherwise (a device the driver lists with an error, e.g. no USB permission, is named)."""
+    if not listed:
+        raise SourceError("no neuromorphic-drivers camera found: list_devices() lists none (is "
+                          "one plugged in? on Linux, allow USB access with its udev rules: "
+                          "neuromorphic-drivers-install-udev-rules)")
+    chosen = [d for d in listed if serial is None or d.serial == serial]
+    if not chosen:
+        found = ", ".join(f"{d.name.value} {d.serial}" for d in listed)
+        raise SourceError(f"no neuromorphic-drivers camera with serial {serial!r} found "
+                          f"(found: {found})")
+    usable = [d for d in chosen if d.error is None]
+    if not usable:
+        d = chosen[0]
+        raise SourceError(f"the neuromorphic-drivers camera {d.name.value} "
+                          f"{d.serial or ''} cannot be used: {d.error}")
+    return usable[0]
 
 
 class NeuromorphicDriversSource(QueueSource):
-    """A live Prophesee or iniVation camera through ``neuromorphic-drivers``.
+    """A live Prophesee or iniVation camera through ``neuromorphic-drivers``
+    (``pip install 'evslip[nd]'``).
 
-    ``pip install neuromorphic-drivers``; opens the first device (or ``serial``). A reader thread
-    moves each packet's polarity events (fields ``t, x, y, on``) into the queue.
+    Opens the first usable device that ``list_devices()`` finds (or the one with ``serial``).
+    A reader thread moves each packet's polarity events (:data:`ND_EVENT_FIELDS`; times in
+    microseconds, the device's clock) into the queue. The device is opened with an iterator
+    timeout of ``poll_s`` so that the thread sees :meth:`close` even when the camera sends
+    nothing. The stream ends when the device fails (unplugged): :attr:`end_reason` says so and
+    the iterator raises the :class:`~evslip.errors.SourceError` after the events received.
     """
 
-    def __init__(self, serial: str | None = None, *, stall_timeout_s: float | None = 0.05) -> None:
+    def __init__(self, serial: str | None = None, *, stall_timeout_s: float | None = 0.05,
+                 poll_s: float = _POLL_S) -> None:
         try:
             import neuromorphic_drivers as nd
         except ImportError as exc:
             raise MissingDependencyError("live Prophesee/iniVation cameras", "nd",
                                          "neuromorphic-drivers") from exc
         try:
-            self._device = nd.open(serial=serial) if serial else nd.open()
+            listed = nd.list_devices()
+        except Exception as exc:  # the driver's RuntimeError, e.g. "Other error" without USB
+            raise SourceError(f"no neuromorphic-drivers camera found: listing USB devices "
+                              f"failed ({exc}; can this process see the USB bus?)") from exc
+        chosen = pick_nd_device(listed, serial)
+        try:
+            self._device = nd.open(serial=chosen.serial, iterator_timeout=float(poll_s))
         except Exception as exc:
-            raise SourceError(f"no neuromorphic-drivers camera could be opened: {exc}") from exc
+            raise SourceError(f"the neuromorphic-drivers camera {chosen.name.value} "
+                              f"{chosen.serial} was found but could not be opened: {exc}"
+                              ) from exc
         props = self._device.properties()
         super().__init__(SensorGeometry(int(props.width), int(props.height)),
                          stall_timeout_s=stall_timeout_s,
                          metadata={"format": "neuromorphic-drivers",
+                                   "camera": str(chosen.name.value),
                                    "serial": str(self._device.serial())})
-        self._thread = threading.Thread(target=self._read, daemon=True, name="nd-camera")
+        self.n_received = 0
+        #: USB overflows the driver reported (packets it dropped because its ring was full).
+        self.overflows = 0
+        self._error: SourceError | None = None
+        self._thread = threading.Thread(target=self._read, daemon=True, name="evslip-nd-reader")
         self._thread.start()
 
-    @staticmethod
-    def _polarity_events(packet: Any) -> np.ndarray | None:
-        for name in ("polarity_events", "dvs_events"):
-            value = getattr(packet, name, None)
-            if value is None and isinstance(packet, dict):
-                value = packet.get(name)
-            if value is not None:
-                return value
-        return None
+    def _events(self, packet: Any) -> np.ndarray | None:
+        raw = getattr(packet, "polarity_events", None)
+        if raw is None or len(raw) == 0:
+            return None
+        missing = [f for f in ND_EVENT_FIELDS if f not in (raw.dtype.names or ())]
+        if missing:
+            raise SourceError(f"neuromorphic-drivers polarity events lack the fields {missing} "
+                              f"(dtype {raw.dtype}): an unsupported driver version")
+        overflow = getattr(packet, "polarity_events_overflow_indices", None)
+        if overflow is not None:
+            self.overflows += len(overflow)
+        events = np.empty(len(raw), dtype=EVENT_DTYPE)
+        events["t"], events["x"], events["y"] = raw["t"], raw["x"], raw["y"]
+        events["p"] = raw["on"]
+        return events
 
     def _read(self) -> None:
+        name = f"the neuromorphic-drivers camera {self.metadata['serial']}"
         try:
             for _status, packet in self._device:
                 if self.closed:
                     break
-                raw = self._polarity_events(packet)
-                if raw is None or len(raw) == 0:
+                if packet is None:  # the iterator timeout: nothing came for poll_s
                     continue
-                events = np.empty(len(raw), dtype=EVENT_DTYPE)
-                events["t"], events["x"], events["y"] = raw["t"], raw["x"], raw["y"]
-                events["p"] = raw["on"].astype(np.int8)
-                self.put(events)
+                events = self._events(packet)
+                if events is not None:
+                    self.n_received += events.shape[0]
+                    self.put(events)
+        except SourceError as exc:
+            self._error = exc
+        except Exception as exc:
+            self._error = SourceError(f"{name} failed after {self.n_received} events: {exc}")
         finally:
-            self._device.__exit__(None, None, None)
+            if self.end_reason is None:
+                self.end_reason = (str(self._error) if self._error is not None
+                                   else f"{name}: closed after {self.n_received} events")
+            self._device.close()
             QueueSource.close(self)
+
+    def __iter__(self) -> Iterator[Packet]:
+        yield from super().__iter__()
+        if self._error is not None:
+            raise self._error
+
+    def close(self) -> None:
+        QueueSource.close(self)
+        if threading.current_thread() is not self._thread:
+            self._thread.join(2.0)
+
+
+#: Classes that live in :mod:`evslip.runtime.dv_sources` (they need dv-processing's helpers),
+#: importable from here too; loaded on first use, as the module imports this one.
+_DV_CLASSES = ("DvCameraSource", "DvNetworkSource")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _DV_CLASSES:
+        from evslip.runtime import dv_sources
+
+        return getattr(dv_sources, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_source(spec: str | os.PathLike[str], *, speed: float | None = None, window_us: int = 500,
@@ -564,7 +606,10 @@ def make_source(spec: str | os.PathLike[str], *, speed: float | None = None, win
 
     - ``sim:NAME`` -- the simulator running scenario ``NAME`` (closed loop);
     - ``ros:TOPIC`` -- a ROS 1 ``dvs_msgs/EventArray`` topic;
-    - ``dv:`` or ``dv:CAMERA`` -- an iniVation camera (dv-processing);
+    - ``dv:`` or ``dv:CAMERA`` -- an iniVation camera (dv-processing; ``CAMERA`` is its serial
+      number or DV name, e.g. ``DAVIS346_00000499``);
+    - ``dv+tcp://HOST:PORT`` -- the event stream of a DV network output (TCP); append
+      ``?stall_timeout_s=S`` (or ``none``) to change the stall clock;
     - ``nd:`` or ``nd:SERIAL`` -- a neuromorphic-drivers camera;
     - anything else -- a recording to replay.
     """
@@ -578,7 +623,13 @@ def make_source(spec: str | os.PathLike[str], *, speed: float | None = None, win
     if sep and kind == "ros":
         return RosTopicSource(rest or "/dvs/events")
     if sep and kind == "dv":
+        from evslip.runtime.dv_sources import DvCameraSource
+
         return DvCameraSource(rest)
+    if sep and kind == "dv+tcp":
+        from evslip.runtime.dv_sources import DvNetworkSource
+
+        return DvNetworkSource.from_url(text)
     if sep and kind == "nd":
         return NeuromorphicDriversSource(rest or None)
     return ReplaySource(text, speed=speed, window_us=window_us, **options)
