@@ -77,10 +77,20 @@ def _progress_line(pipeline, _step) -> str:
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of sim:NAME.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 @click.option("--quiet", is_flag=True, help="No live progress line.")
+@click.option("--view", "view_native", is_flag=True,
+              help="Stream the loop to the native Rerun viewer (needs a display; the [view] "
+                   "extra). The view never delays a window: it drops frames (counted) instead.")
+@click.option("--view-save", type=click.Path(dir_okay=False), default=None,
+              help="Stream the view to an .rrd file (open it with 'rerun FILE').")
+@click.option("--view-web", is_flag=True,
+              help="Stream the view to the web viewer served on 127.0.0.1 (no display needed); "
+                   "after the run it keeps serving until Ctrl-C.")
+@click.option("--view-span-ms", type=click.FloatRange(min=0.5, max=10_000.0), default=20.0,
+              show_default=True, help="Event time gathered into one event image of the view.")
 @overwrite_option
 def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id, log_path,
         approach, detector, threads, window_us, sampling_s, grasp_s, min_force, max_force, seed,
-        as_json, quiet, overwrite):
+        as_json, quiet, view_native, view_save, view_web, view_span_ms, overwrite):
     """Run the three-stage slip-control loop (sample noise, grasp, monitor) on SOURCE.
 
     SOURCE is a recording (any format `evslip info` reads), sim:SCENARIO (the simulator, closed
@@ -92,8 +102,8 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
     from evslip.runtime.runner import run as run_loop
 
     pace = _parse_speed(speed)
-    check_outputs({"--log": log_path}, inputs={"SOURCE": source, "--task": task_path},
-                  overwrite=overwrite)
+    check_outputs({"--log": log_path, "--view-save": view_save},
+                  inputs={"SOURCE": source, "--task": task_path}, overwrite=overwrite)
     task = stages.load_task(task_path) if task_path else stages.TASK_PRESETS["paper"]
     is_sim = source.startswith("sim:")
     overrides = {}
@@ -128,6 +138,15 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
                                   window_us=task.window_us)
     pipeline = Pipeline(task, geometry=src.geometry, sink=sink, log=log,
                         feature_threads=threads)
+    viewer = None
+    if view_native or view_save or view_web:
+        from evslip.cli.cmd_view import open_view, web_url_message
+        from evslip.viz.rerun_view import view_run
+
+        recording, viewer = open_view(view_save, view_web, truth=is_sim, name=source)
+        pipeline = view_run(pipeline, src, recording, span_ms=view_span_ms)
+        if viewer is not None:
+            click.echo(web_url_message(viewer), err=True)
     pipeline.warmup()
     tty = sys.stderr.isatty()
     if not quiet:
@@ -170,8 +189,20 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
         click.echo(f"note: the task never reached MONITORING (the source ended in "
                    f"{_last_stage_before_done(pipeline)}): nothing was monitored; shorten "
                    "--sampling-s / --grasp-s or give a longer recording", err=True)
+    if viewer is not None or view_save or view_native:
+        v = pipeline.view_report or {}
+        dropped = sum((v.get("dropped") or {}).values())
+        click.echo(f"view: {dropped} item(s) dropped" + (f" ({v['dropped']})" if dropped else "")
+                   + (f"; the view failed: {v['error']}" if v.get("error") else "")
+                   + (f"; saved to {view_save}" if view_save else ""), err=True)
     if report.status == "interrupted":
+        if viewer is not None:
+            viewer.stop()
         raise SystemExit(130)
+    if viewer is not None:
+        from evslip.cli.cmd_view import serve_until_ctrl_c
+
+        serve_until_ctrl_c(viewer)
 
 
 def json_safe(value):

@@ -68,7 +68,7 @@ def serve_until_ctrl_c(viewer) -> None:
 @click.option("--preset", default="paper", show_default=True, help="Feature detector preset.")
 @click.option("--window-us", type=WINDOW_US, default=500, show_default=True,
               help="Window length in microseconds.")
-@click.option("--sampling", default=None, metavar="START:END",
+@click.option("--sampling-s", "sampling", default=None, metavar="START:END",
               help="Noise-sampling interval, seconds from the first event (default: the "
                    "simulator's sampling stage, else 0:1).")
 @click.option("--sbias", type=float, default=0.1, show_default=True, help="Sampling bias S_bias.")

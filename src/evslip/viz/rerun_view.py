@@ -521,8 +521,11 @@ class _Logger:
         for axis in ("fx", "fy", "fz"):
             self._send(f"ft/{axis}", t, rows[axis])
 
-    def truth(self, rows: np.ndarray) -> None:
-        """Rows of :data:`evslip.sim.truth.TRUTH_DTYPE`."""
+    def truth(self, rows: np.ndarray, episodes: list[Mapping[str, Any]] | None = None) -> None:
+        """Rows of :data:`evslip.sim.truth.TRUTH_DTYPE`. The true-slip lane follows their
+        ``slipping`` flag (live: what the simulator knows at each step, a few ms after the
+        onset, which is dated back once the box has moved 10 um), or ``episodes``
+        (``truth.json``'s ``slip_episodes``: ``onset_us``, ``end_us``) when given."""
         if rows is None or len(rows) == 0:
             return
         t = rows["t"].astype(np.int64)
@@ -532,16 +535,27 @@ class _Logger:
         disp = np.hypot(rows["x_mm"] - self._xy0[0], rows["y_mm"] - self._xy0[1])
         self._send("truth/displacement_mm", t, disp)
         if self.gripper is not None:
-            actual = np.array([self.gripper.percent_from_force(float(f))
-                               for f in rows["grip_actual_n"]])
+            g = self.gripper  # (GripperParams.percent_from_force, for arrays)
+            span_n = g.max_force_n - g.min_force_n
+            actual = np.clip((rows["grip_actual_n"] - g.min_force_n) / span_n * 100.0, 0, 100)
             self._send("force/actual", t, actual)
-        slip = rows["slipping"].astype(bool)
-        prev = np.concatenate([[False if self._true_slip is None else self._true_slip],
-                               slip[:-1]])
-        change = np.flatnonzero(slip != prev)
-        self._state("state/true_slip", t[change],
-                    ["true slip" if slip[k] else "" for k in change])
-        self._true_slip = bool(slip[-1])
+        if episodes is not None:
+            times, states = [], []
+            for ep in episodes:
+                times.append(int(ep["onset_us"]))
+                states.append("true slip")
+                if ep.get("end_us") is not None:
+                    times.append(int(ep["end_us"]))
+                    states.append("")
+            self._state("state/true_slip", times, states)
+        else:
+            slip = rows["slipping"].astype(bool)
+            prev = np.concatenate([[False if self._true_slip is None else self._true_slip],
+                                   slip[:-1]])
+            change = np.flatnonzero(slip != prev)
+            self._state("state/true_slip", t[change],
+                        ["true slip" if slip[k] else "" for k in change])
+            self._true_slip = bool(slip[-1])
         pose = np.column_stack([t, rows["x_mm"], rows["y_mm"], rows["theta_rad"]])
         self._truth_pose = pose if self._truth_pose is None else np.concatenate(
             [self._truth_pose[-1:], pose])
@@ -607,7 +621,7 @@ class RerunView:
         self.dropped: dict[str, int] = {"events": 0, "windows": 0, "ft": 0, "truth": 0}
         self.error: BaseException | None = None
         self.closed = False
-        self._rows: list[np.ndarray] = []
+        self._batch: dict[str, list] = {"events": [], "step": [], "ft": [], "truth": []}
         self._thread = threading.Thread(target=self._work, name="evslip-view", daemon=True)
         self._started = False
         if self.threaded and start:
@@ -654,58 +668,61 @@ class RerunView:
 
     # -- the view's thread ---------------------------------------------------------------------
     def _handle(self, item: tuple) -> None:
-        kind = item[0]
-        lg = self.logger
-        if kind == "events":
-            lg.events(item[1], item[2])
-        elif kind == "step":
-            step = item[1]
+        """Gather an item (sent at the next :meth:`_flush`; at once when not threaded)."""
+        self._batch[item[0]].append(item[1:])
+        if not self.threaded:
+            self._flush()
+
+    def _flush(self) -> None:
+        """Send what was gathered: few large calls rather than many small ones (the view's
+        thread then holds the interpreter seldom, so the loop's thread seldom waits for it)."""
+        batch, lg = self._batch, self.logger
+        self._batch = {k: [] for k in batch}
+        if batch["truth"]:  # first: the marker's pose for the images
+            lg.truth(_concat([r for (r,) in batch["truth"]]))
+        steps = [s for (s,) in batch["step"]]
+        for step in steps:
             if step.thresholds:
                 ends = [c.t_us for c in step.stage_changes if c.previous == Stage.SAMPLING]
                 t = int(ends[-1]) if ends else None
                 lg.thresholds_from(_threshold_rows(step.thresholds, t, step))
-            if len(step):
-                self._rows.append(step.rows())
-            if step.commands:
-                sent = [c for c in step.commands if c.sent]
+        if batch["events"]:
+            evs = [e for e, _ in batch["events"]]
+            labs = [lab for _, lab in batch["events"]]
+            lab = None if any(x is None for x in labs) else _concat(labs)
+            lg.events(_concat(evs), lab)
+        if steps:
+            rows = _window_rows(steps)
+            if rows.size:
+                lg.windows(rows)
+            sent = [c for step in steps for c in step.commands if c.sent]
+            if sent:
                 lg.commands(np.array([c.t_us for c in sent], dtype=np.int64),
                             np.array([c.force_pct for c in sent]))
-            if not self.threaded:
-                self._flush_rows()
-        elif kind == "ft":
-            lg.wrench(item[1])
-        elif kind == "truth":
-            lg.truth(item[1])
-
-    def _flush_rows(self) -> None:
-        if self._rows:
-            rows = self._rows[0] if len(self._rows) == 1 else np.concatenate(self._rows)
-            self._rows = []
-            self.logger.windows(rows)
+        if batch["ft"]:
+            lg.wrench(_concat([r for (r,) in batch["ft"]]))
 
     def _work(self) -> None:
-        next_flush = time.monotonic() + self.flush_s
         try:
-            while True:
-                try:
-                    item = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None:
-                    self._handle(item)
-                if time.monotonic() >= next_flush:
-                    self._flush_rows()
-                    self.logger.dropped(self.n_dropped)
-                    next_flush = time.monotonic() + self.flush_s
+            stop = False
+            while not stop:
+                time.sleep(self.flush_s)  # (sleeping: the interpreter is the loop's)
+                while True:
+                    try:
+                        item = self._queue.get_nowait()
+                    except queue.Empty:
+                        break
+                    if item is _STOP:
+                        stop = True
+                        break
+                    self._batch[item[0]].append(item[1:])
+                self._flush()
+                self.logger.dropped(self.n_dropped)
         except BaseException as exc:  # the view dies, the loop goes on (reported at close)
             self.error = exc
             while True:  # keep draining so the loop's put_nowait never meets a full queue
                 if self._queue.get() is _STOP:
                     break
-            return
-        self._flush_rows()
 
     def close(self, *, timeout_s: float = 30.0) -> dict[str, Any]:
         """Send what is queued, flush the recording; returns ``{"dropped": {...}, "error"}``."""
@@ -716,9 +733,10 @@ class RerunView:
                 self._thread.join(timeout_s)
             elif self.threaded:  # never started: handle what is queued here
                 while not self._queue.empty():
-                    self._handle(self._queue.get_nowait())
+                    item = self._queue.get_nowait()
+                    self._batch[item[0]].append(item[1:])
             if self.error is None:
-                self._flush_rows()
+                self._flush()
                 self.logger.finish()
                 self.logger.dropped(self.n_dropped)
             self.recording.flush()
@@ -738,6 +756,41 @@ class RerunView:
             return step
 
         simulation.advance_to = advance_to
+
+
+def _concat(arrays: list[np.ndarray]) -> np.ndarray:
+    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+
+
+def _window_rows(steps: list[Any]) -> np.ndarray:
+    """The window rows of consecutive steps. Steps that continue each other in the same window
+    block are read as one range (one ``rows()`` instead of one per 0.5 ms window)."""
+    from evslip.runtime.pipeline import StepResult
+
+    parts: list[np.ndarray] = []
+    run: list[Any] = []
+
+    def close_run() -> None:
+        if not run:
+            return
+        first, last = run[0], run[-1]
+        if len(run) == 1:
+            parts.append(first.rows())
+        else:  # (the block and column range of StepResult: see its docstring)
+            parts.append(StepResult(first._out, first._floats, first._a, last._b,
+                                    first.window_us, [], [], [], []).rows())
+        run.clear()
+
+    for step in steps:
+        if not len(step):
+            continue
+        if run and not (step._out is run[-1]._out and step._a == run[-1]._b):
+            close_run()
+        run.append(step)
+    close_run()
+    if not parts:
+        return np.zeros(0, dtype=WINDOW_DTYPE)
+    return _concat(parts)
 
 
 def _threshold_rows(thresholds: Iterable[Any], t_us: int | None, step: Any) -> list[ThresholdRow]:
@@ -820,6 +873,25 @@ def watch(pipeline: Any, view: RerunView) -> ViewedPipeline:
     return ViewedPipeline(pipeline, view)
 
 
+def view_run(pipeline: Any, source: Any, recording: Any, *, span_ms: float = 20.0,
+             queue_size: int = 4096) -> ViewedPipeline:
+    """The live view of ``pipeline`` run on ``source`` (``evslip run --view``): a threaded
+    :class:`RerunView` on ``recording``, with the simulator's truth when the source is the
+    simulator (its camera for the marker, its gripper for the actual force). Returns the
+    :class:`ViewedPipeline` to run; its ``close`` closes the view."""
+    sim = getattr(source, "simulation", None)
+    scenario = getattr(sim, "scenario", None)
+    view = RerunView(recording, source.geometry, window_us=pipeline.task.window_us,
+                     span_ms=span_ms, queue_size=queue_size,
+                     origin_us=getattr(source, "start_us", 0) if sim is not None else None,
+                     gripper=getattr(scenario, "gripper", None),
+                     camera=getattr(sim, "camera", None) if sim is not None else None,
+                     marker_size_mm=getattr(scenario, "marker_size_mm", None))
+    if sim is not None:
+        view.attach_simulation(sim)
+    return watch(pipeline, view)
+
+
 # -- offline: recordings, run logs, simulator folders ------------------------------------------
 def detection_rows(result: Any) -> np.ndarray:
     """:func:`evslip.detection.pipeline.detect`'s windows as run-log window rows: stage
@@ -882,8 +954,13 @@ def log_runlog(recording: Any, log: Any, *, events: Any = None, labels: np.ndarr
     if log.windows.size == 0 and log.wrench.size == 0:
         raise EventFormatError("the run log holds no window and no F/T sample", path=log.path)
     geometry = SensorGeometry(log.width or 240, log.height or 180)
-    origin = (int(log.windows["start_us"][0]) if log.windows.size
-              else int(log.wrench["t"][0]))
+    # the origin of the live view: the simulator's time 0, else the first window (which starts
+    # at the first event)
+    if (log.source or {}).get("format") == "simulation":
+        origin = 0
+    else:
+        origin = (int(log.windows["start_us"][0]) if log.windows.size
+                  else int(log.wrench["t"][0]))
     logger = _Logger(recording, geometry, window_us=log.window_us or 500,
                      span_us=max(1, round(span_ms * 1000)), origin_us=origin)
     logger.thresholds_from(ThresholdRow(int(r["t_us"]), float(r["raw"]), float(r["edge"]),
@@ -984,7 +1061,8 @@ def log_sim_folder(recording: Any, folder: SimFolder, result: Any, *,
     th = result.thresholds
     logger.thresholds_from([ThresholdRow(int(result.sampling_us[1]), th.raw, th.edge, th.corner,
                                          th.sbias, th.floor)])
-    logger.truth(folder.truth_rows)
+    episodes = folder.truth.get("slip_episodes")
+    logger.truth(folder.truth_rows, episodes if isinstance(episodes, list) else None)
     _log_events(logger, events.events, result.labels)
     logger.windows(detection_rows(result))
     logger.wrench(folder.wrench)

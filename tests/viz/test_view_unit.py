@@ -1,0 +1,160 @@
+"""The Rerun view's parts: the event image against a plain twin, the bounded queue that drops
+(counted) instead of waiting, a failing view that leaves the loop alone, the missing extra, the
+web viewer on 127.0.0.1. Every .rrd is written to a temporary folder and read back with Rerun's
+own reader (no window, no browser)."""
+
+from __future__ import annotations
+
+import sys
+import urllib.request
+
+import numpy as np
+import pytest
+
+from evslip.core import EVENT_DTYPE, SensorGeometry
+from evslip.errors import MissingDependencyError
+
+pytest.importorskip("rerun")
+
+from evslip.viz import rerun_view as rv  # noqa: E402
+
+GEOM = SensorGeometry(24, 18)
+
+
+def _events(n: int, seed: int, t_max: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    ev = np.zeros(n, dtype=EVENT_DTYPE)
+    ev["t"] = np.sort(rng.integers(0, t_max, n))
+    ev["x"] = rng.integers(0, GEOM.width, n)
+    ev["y"] = rng.integers(0, GEOM.height, n)
+    ev["p"] = rng.integers(0, 2, n)
+    lab = rng.choice(np.array([0, 1, 2], dtype=np.int8), n, p=[0.7, 0.2, 0.1])
+    return ev, lab
+
+
+def naive_images(ev, lab, span_us, origin_us):
+    """One event at a time: the pixel keeps the highest class, with the polarity of that
+    class's latest event; one image per span (the spans between events are empty: none)."""
+    out = {}
+    for e, c in zip(ev, lab if lab is not None else [0] * len(ev)):
+        k = (int(e["t"]) - origin_us) // span_us
+        img = out.setdefault(k, np.zeros((GEOM.height, GEOM.width), dtype=np.uint8))
+        cur = img[e["y"], e["x"]]
+        cur_cls = (int(cur) - 1) // 2 if cur else -1
+        if int(c) >= cur_cls:
+            img[e["y"], e["x"]] = 2 * int(c) + 1 + int(e["p"])
+    return [(origin_us + (k + 1) * span_us, img) for k, img in sorted(out.items())]
+
+
+@pytest.mark.parametrize("labelled", [True, False])
+def test_event_image_matches_naive_twin_in_any_chunking(labelled):
+    ev, lab = _events(3000, seed=1)
+    lab = lab if labelled else None
+    expected = naive_images(ev, lab, 7_000, 0)
+    for cuts in ([], [1, 2, 500, 1499, 1500, 2999], list(range(0, 3000, 37))):
+        imager = rv.EventImager(GEOM, 7_000, 0)
+        frames = []
+        bounds = [0, *cuts, len(ev)]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            frames += imager.push(ev["t"][a:b], ev["x"][a:b], ev["y"][a:b], ev["p"][a:b],
+                                  None if lab is None else lab[a:b])
+        frames += imager.flush()
+        assert [t for t, _ in frames] == [t for t, _ in expected]
+        for (_, got), (_, want) in zip(frames, expected):
+            np.testing.assert_array_equal(got, want)
+    if not labelled:
+        assert max(int(img.max()) for _, img in expected) <= 2  # flat ON / OFF only
+
+
+def test_event_image_corner_wins_and_far_edges():
+    ev = np.zeros(4, dtype=EVENT_DTYPE)
+    ev["t"] = [0, 1, 2, 3]
+    ev["x"] = [GEOM.width - 1, GEOM.width - 1, 0, 0]
+    ev["y"] = [GEOM.height - 1, GEOM.height - 1, 0, 0]
+    ev["p"] = [1, 0, 0, 1]
+    lab = np.array([2, 0, 1, 1], dtype=np.int8)  # a later flat event does not hide the corner
+    imager = rv.EventImager(GEOM, 10, 0)
+    assert imager.push(ev["t"], ev["x"], ev["y"], ev["p"], lab) == []
+    (_, img), = imager.flush()
+    assert img[GEOM.height - 1, GEOM.width - 1] == 6  # corner ON
+    assert img[0, 0] == 4  # edge, polarity of its latest event (ON)
+    assert np.count_nonzero(img) == 2
+
+
+def test_full_queue_drops_and_counts_never_waits(tmp_path):
+    rec = rv.open_recording(save=tmp_path / "v.rrd")
+    view = rv.RerunView(rec, GEOM, window_us=500, span_ms=1.0, queue_size=3, start=False)
+    ev, lab = _events(50, seed=2, t_max=10_000)
+    for k in range(5):  # the thread is not started: the queue holds 3, the rest is dropped
+        chunk = ev[k * 10:(k + 1) * 10]
+        view.tap(chunk, lab[k * 10:(k + 1) * 10])
+    assert view.dropped == {"events": 2, "windows": 0, "ft": 0, "truth": 0}
+    report = view.close()
+    rec.disconnect()
+    assert report == {"dropped": {"events": 2, "windows": 0, "ft": 0, "truth": 0},
+                      "error": None}
+    images = rv.read_rrd_images(tmp_path / "v.rrd")
+    # exactly the 30 events queued are drawn (1 ms spans from the first event), the rest not
+    t0 = int(ev["t"][0])
+    expected = naive_images(ev[:30], lab[:30], 1000, t0)
+    assert [t for t, _ in images] == [t - t0 for t, _ in expected]  # (rrd: from the origin)
+    for (_, got), (_, want) in zip(images, expected):
+        np.testing.assert_array_equal(got, want)
+    assert rv.read_rrd_scalars(tmp_path / "v.rrd")["view/dropped"][1][-1] == 2
+
+
+def test_a_failing_view_leaves_the_loop_running(tmp_path):
+    from evslip.runtime.pipeline import Pipeline
+    from evslip.runtime.runner import run
+    from evslip.runtime.sources import ReplaySource
+    from evslip.runtime.stages import TaskScript
+
+    ev, _ = _events(20_000, seed=3, t_max=400_000)
+    task = TaskScript(approach="baseline", sampling_us=100_000, grasp_us=0)
+    pipeline = Pipeline(task, geometry=GEOM)
+    rec = rv.open_recording(save=tmp_path / "v.rrd")
+    view = rv.RerunView(rec, GEOM, window_us=task.window_us, flush_s=0.01)
+
+    def broken(rows):
+        raise RuntimeError("a viewer bug")
+
+    view.logger.windows = broken
+    watched = rv.watch(pipeline, view)
+    from evslip.core import EventArray
+
+    report = run(ReplaySource(EventArray(ev, GEOM), window_us=task.window_us), watched)
+    assert report.status == "complete"
+    assert pipeline.n_windows == 799  # every window processed (the last, cut short, is not)
+    assert "a viewer bug" in watched.view_report["error"]
+    assert watched.view_report["dropped"] == {"events": 0, "windows": 0, "ft": 0, "truth": 0}
+
+
+def test_without_rerun_the_error_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun -> ImportError
+    with pytest.raises(MissingDependencyError, match=r"pip install 'evslip\[view\]'"):
+        rv.blueprint()
+
+
+def test_no_destination_is_a_config_error():
+    from evslip.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="somewhere to go"):
+        rv.open_recording()
+
+
+def test_web_viewer_serves_on_localhost_only():
+    with rv.WebViewer() as viewer:
+        viewer.wait_ready(timeout_s=60)
+        with urllib.request.urlopen(f"http://127.0.0.1:{viewer.web_port}/", timeout=10) as r:
+            assert r.status == 200
+            assert b"<html" in r.read(4096).lower()
+        import shutil
+        import subprocess
+
+        if shutil.which("ss") is None:
+            return
+        out = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout
+        listening = [line for line in out.splitlines()
+                     if f":{viewer.web_port} " in line or f":{viewer.grpc_port} " in line]
+        assert listening and all("127.0.0.1:" in line for line in listening), listening
+    assert viewer.process.poll() is not None  # stopped
