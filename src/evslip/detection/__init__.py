@@ -23,8 +23,15 @@ from evslip.detection.calibration import (
     NoiseSampler,
     Thresholds,
     calibrate,
+    sampling_warnings,
 )
-from evslip.detection.detectors import APPROACHES, SlipDecisions, SlipDetector, make_slip_detector
+from evslip.detection.detectors import (
+    APPROACHES,
+    SlipDecisions,
+    SlipDetector,
+    check_labels_fit,
+    make_slip_detector,
+)
 from evslip.detection.episodes import Episode, EpisodeTracker, find_episodes
 from evslip.detection.fused import FusedWindowDetector
 from evslip.detection.groundtruth import (
@@ -77,6 +84,7 @@ __all__ = [
     "WindowCounts",
     "WrenchOnsetConfig",
     "calibrate",
+    "check_labels_fit",
     "classify_trial",
     "confusion_matrix",
     "count_windows",
@@ -87,5 +95,6 @@ __all__ = [
     "make_slip_detector",
     "onsets_from_truth",
     "onsets_from_wrench",
+    "sampling_warnings",
     "slip_free_intervals",
 ]

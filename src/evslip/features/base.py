@@ -11,6 +11,7 @@ import numpy as np
 
 from evslip.core import DAVIS240C, EVENT_DTYPE, EventArray, SensorGeometry
 from evslip.errors import ConfigError, EventFormatError
+from evslip.events import as_events
 
 #: Most bytes a detector's state (its per-pixel arrays) may take: 2 GiB. e-Harris needs about
 #: 16 bytes per pixel (32 with two threads), e-FAST 16 and ARC* 32, so this admits sensors up
@@ -151,14 +152,16 @@ class FeatureDetector(ABC):
         self._label_buf = np.zeros(1024, dtype=np.int8)  # label()'s reused output
         self._score_buf = np.empty(1024)
 
-    def process(self, events: EventArray | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def process(self, events: EventArray | np.ndarray | str | os.PathLike[str]
+                ) -> tuple[np.ndarray, np.ndarray]:
         """Label a chunk of events, continuing from the previous chunks.
 
         Parameters
         ----------
         events:
             :class:`~evslip.core.EventArray` or structured array of ``EVENT_DTYPE`` of shape
-            (n,), sorted by ``t`` and not older than the previous chunk.
+            (n,), sorted by ``t`` and not older than the previous chunk; or the path of a
+            recording, read whole (:func:`evslip.events.as_events`).
 
         Returns
         -------
@@ -173,6 +176,8 @@ class FeatureDetector(ABC):
             Wrong dtype, an event outside the sensor, a polarity other than 0/1, or unsorted
             time; the detector state is left as it was before the call.
         """
+        if isinstance(events, (str, os.PathLike)):
+            events = as_events(events)
         if isinstance(events, EventArray):
             geometry = events.geometry
             if geometry is not self._geometry and geometry != self._geometry:

@@ -12,5 +12,55 @@
 - :mod:`~evslip.runtime.runner`: ``run`` (the loop of ``evslip run``) and ``LiveSession`` (the
   transport-agnostic core of the ROS node).
 
-See ``docs/runtime.md``.
+Every public name is importable from the package (``from evslip.runtime import Pipeline,
+TaskScript``), loaded on first use. See ``docs/runtime.md`` and ``docs/api.md``.
 """
+
+import importlib
+
+#: The public names of the stage and the module each lives in.
+_EXPORTS = {
+    "evslip.runtime.stages": (
+        "Stage", "StageChange", "StageMachine", "TaskScript", "load_task",
+    ),
+    "evslip.runtime.pipeline": (
+        "Pipeline", "StepResult", "GripCommand", "Fault",
+    ),
+    "evslip.runtime.sources": (
+        "Packet", "RealTimeClock", "ReplaySource", "SimulationSource", "QueueSource",
+        "RosTopicSource", "NeuromorphicDriversSource", "make_source",
+    ),
+    "evslip.runtime.dv_sources": (
+        "DvCameraSource", "DvNetworkSource",
+    ),
+    "evslip.runtime.sinks": (
+        "GripperSink", "NullSink", "CallbackSink", "SimulatedGripperSink", "Float64TopicSink",
+        "BaxterGripperSink", "make_sink",
+    ),
+    "evslip.runtime.runlog": (
+        "RunLogWriter", "RunLog", "read_runlog",
+    ),
+    "evslip.runtime.latency": (
+        "LatencyRecorder", "LatencySummary", "Percentiles",
+    ),
+    "evslip.runtime.runner": (
+        "run", "RunReport", "LiveSession", "realtime_gc",
+    ),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    # Each name is imported from its module on first use, so that importing the package
+    # stays cheap (the run log needs h5py, the sources their optional packages).
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,7 +1,8 @@
 """The grasp simulator: MuJoCo physics, a marker seen through the finger, a DVS pixel model.
 
-Modules (import them directly; this package imports nothing heavy, and only the physics
-modules need ``mujoco``, the ``[sim]`` extra):
+Every public name is importable from the package (``from evslip.sim import Simulation``),
+loaded on first use: importing the package imports nothing heavy, and only the physics
+modules need ``mujoco``, the ``[sim]`` extra. The modules:
 
 - :mod:`evslip.sim.scene` (MJCF scene), :mod:`evslip.sim.gripper` (grip percent to force),
   :mod:`evslip.sim.ft` (ATI Nano17), :mod:`evslip.sim.scenarios` (the paper's protocols),
@@ -13,3 +14,62 @@ modules need ``mujoco``, the ``[sim]`` extra):
 >>> from evslip.sim.simulation import Simulation        # doctest: +SKIP
 >>> step = Simulation("load", seed=1).advance_to(500_000)  # doctest: +SKIP
 """
+
+import importlib
+
+#: The public names of the stage and the module each lives in.
+_EXPORTS = {
+    "evslip.sim.simulation": (
+        "Simulation", "SimStep", "SimResult",
+    ),
+    "evslip.sim.scenarios": (
+        "Scenario", "Phase", "Move", "Vibration", "WeightDrop", "make_scenario",
+    ),
+    "evslip.sim.scene": (
+        "Scene", "SceneParams",
+    ),
+    "evslip.sim.gripper": (
+        "GripperParams", "GripperState",
+    ),
+    "evslip.sim.ft": (
+        "FTParams", "FTSensor",
+    ),
+    "evslip.sim.truth": (
+        "SlipThresholds", "SlipEpisode", "SlipTracker", "slip_episodes",
+    ),
+    "evslip.sim.outputs": (
+        "write_outputs", "truth_document",
+    ),
+    "evslip.sim.camera": (
+        "PinholeCamera",
+    ),
+    "evslip.sim.marker": (
+        "MarkerRenderer", "SHAPES",
+    ),
+    "evslip.sim.illumination": (
+        "Illumination", "IlluminationConfig", "LedConfig", "ILLUMINATION_PRESETS",
+    ),
+    "evslip.sim.dvs": (
+        "DvsParams", "DvsPixelModel", "DVS_PRESETS", "get_dvs_params",
+    ),
+    "evslip.sim.vision": (
+        "VisionPipeline",
+    ),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    # Each name is imported from its module on first use, so that importing the package
+    # stays cheap (the physics needs mujoco).
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

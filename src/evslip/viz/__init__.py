@@ -1,1 +1,46 @@
-"""Figures and reports drawn from evslip results (matplotlib, Agg backend; self-contained HTML)."""
+"""Figures and reports drawn from evslip results (matplotlib, Agg backend; self-contained HTML),
+and the live Rerun view of the slip loop (:mod:`evslip.viz.rerun_view`, the ``view`` extra).
+
+Every public name is importable from the package (``from evslip.viz import plot_detection``),
+loaded on first use: importing the package imports neither matplotlib nor rerun.
+"""
+
+import importlib
+
+#: The public names of the stage and the module each lives in.
+_EXPORTS = {
+    "evslip.viz.slip_figure": (
+        "plot_detection",
+    ),
+    "evslip.viz.control_surface": (
+        "plot_control_surface",
+    ),
+    "evslip.viz.experiment_figures": (
+        "task_figure", "trial_figure", "confusion_figure", "bar_figure",
+    ),
+    "evslip.viz.report": (
+        "Table", "Section", "render_report", "write_report",
+    ),
+    "evslip.viz.rerun_view": (
+        "RerunView", "ViewedPipeline", "WebViewer", "watch", "open_recording", "blueprint",
+        "log_detection", "log_runlog", "log_sim_folder", "read_sim_folder", "is_sim_folder",
+        "detection_rows",
+    ),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    # Each name is imported from its module on first use, so that importing the package
+    # stays cheap (matplotlib and rerun load in seconds).
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
