@@ -235,6 +235,8 @@ class Pipeline:
                                          log, clock)
         self.episodes: list[Episode] = self.processor.episodes
         self.commands: list[GripCommand] = self.processor.commands
+        # (the two calls of every chunk, looked up once)
+        self._admit, self._process = self.gate.admit, self.processor.process
 
     def warmup(self) -> float:
         """Load (or compile) every numba kernel the loop calls, on throwaway copies, so the
@@ -315,7 +317,7 @@ class Pipeline:
         start_ns = time.perf_counter_ns()
         if wrench is not None and self.log is not None and len(wrench):
             self.log.append("wrench", wrench)
-        events, lab = self.gate.admit(events)
+        events, lab = self._admit(events)
         if events.size:
             if self.event_tap is not None:
                 self._tap(events, lab)
@@ -329,7 +331,7 @@ class Pipeline:
         if until_us is not None:
             horizon = int(until_us)
             self.gate.close_before(horizon)
-        return self.processor.process(t, lab, p, has, horizon, start_ns)
+        return self._process(t, lab, p, has, horizon, start_ns)
 
     def _tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:
         """An observer's failure never stops the control loop: reported once, then it is off."""

@@ -207,7 +207,8 @@ class WindowProcessor:
         """
         fd = self.windows
         state = fd.state
-        stages, machine, channel = self.stages, self.stages.machine, self.channel
+        stages, machine, channel, calibration = (self.stages, self.stages.machine, self.channel,
+                                                 self.calibration)
         w = self.task.window_us
         step = _Step()
         a0 = -1
@@ -215,7 +216,7 @@ class WindowProcessor:
         while True:
             st = machine.stage
             action = (SAMPLE if st == _SAMPLING else
-                      JUDGE if st == _MONITORING and self.calibration.armed else COUNT)
+                      JUDGE if st == _MONITORING and calibration.armed else COUNT)
             a, b, stopped = fd._run(t, lab, p, has, horizon, bound, action, int(st))
             if a0 < 0:
                 a0 = a
@@ -265,9 +266,9 @@ class WindowProcessor:
         b0 = fd.col
         n = b0 - a0
         if n and (step.changes or machine.stage is Stage.SAMPLING):
-            self.calibration.keep(self._out, a0, b0)
+            calibration.keep(self._out, a0, b0)
         if step.thresholds:
-            self.calibration.check()
+            calibration.check()
         if final:
             gate = self.gate
             end_t = (int(self._out[DK.O_START, b0 - 1]) + w if n else
