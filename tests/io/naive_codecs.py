@@ -35,6 +35,7 @@ def naive_evt3(words, width, height):
                 loops += 1
             last_high = payload
             time_high = loops * (1 << 24) + payload * (1 << 12)
+            have_time = True  # the time low starts at 0 (as OpenEB, faery, evt3)
         elif code == 0x6:  # TIME_LOW
             time_low = payload
             if last_high is not None:

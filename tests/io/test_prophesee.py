@@ -271,18 +271,39 @@ def test_evt3_package_decoder_agrees_and_relocates_errors(tmp_path, monkeypatch)
     assert len(open_raw(q, decoder="evslip").read_all()) == 2402
     with pytest.raises(EventFormatError, match="disagree"):
         open_raw(q, decoder="evt3").read_all()
-    # at the start, the package emits events between the first time high and time low that
-    # evslip skips: the cross-check sees it and evslip's decoder reads the file
-    q = _raw_file(tmp_path, header, [0x8001, 0x0002, 0x2803] + good, name="start.raw")
+    # an event between the first TIME_HIGH and any TIME_LOW (faery leaves out a TIME_LOW of
+    # 0): both decoders keep it at the time high (was: evslip dropped it, the package kept it)
+    q = _raw_file(tmp_path, header, [0x8000, 0x0002, 0x2803] + good, name="start.raw")
     stream = open_raw(q, decoder="evt3")
-    np.testing.assert_array_equal(stream.read_all().events,
-                                  open_raw(q, decoder="evslip").read_all().events)
-    assert stream.decoder_used == "evslip"
+    ev = stream.read_all().events
+    assert stream.decoder_used == "evt3" and stream.decoder_fallback is None
+    assert ev[0].tolist() == (0, 3, 2, 1) and len(ev) == 4001
+    np.testing.assert_array_equal(ev, open_raw(q, decoder="evslip").read_all().events)
     q = _raw_file(tmp_path, header, good[:3001], name="odd.raw")
     q.write_bytes(q.read_bytes() + b"\x01")
     with pytest.raises(EventFormatError, match="truncated") as info:
         open_raw(q, decoder="evt3").read_all()
     assert info.value.offset == len(header) + 2 * 3001
+
+
+def test_a_decoder_fallback_is_reported(tmp_path, monkeypatch):
+    """decoder='evt3' quietly read with evslip's kernel when the package's first events
+    differed (issue 17 item 5): now a DecoderFallbackWarning, decoder_fallback, metadata."""
+    pytest.importorskip("evt3", reason="the optional MIT 'evt3' decoder is not installed")
+    import evslip.io.prophesee as pro
+
+    monkeypatch.setattr(pro, "CHECK_WORDS", 1000)
+    # a time-high step back of 0xEFF that evslip takes for a 24-bit wrap, the package not
+    start = [0x8FFF, 0x6000, 0x2001, 0x8100, 0x6000, 0x2002]
+    words = start + _evt3_words(300, t0=(1 << 24) + 0x100000 + 10)
+    q = _raw_file(tmp_path, b"% evt 3.0\n% geometry 64x48\n", words, name="wrap.raw")
+    stream = open_raw(q, decoder="evt3")
+    with pytest.warns(pro.DecoderFallbackWarning, match="evt3 package was not used"):
+        ea = stream.read_all()
+    assert stream.decoder_used == "evslip" and "differ" in stream.decoder_fallback
+    assert ea.metadata["decoder_fallback"] == stream.decoder_fallback
+    assert ea.events["t"][:2].tolist() == [0xFFF000, (1 << 24) + 0x100000]
+    np.testing.assert_array_equal(ea.events, open_raw(q, decoder="evslip").read_all().events)
 
 
 def test_decoder_option(shared_data, tmp_path):

@@ -8,6 +8,7 @@ import click
 
 from evslip.cli.checks import CHUNK_SIZE, check_outputs, overwrite_option
 from evslip.cli.io_options import (
+    columns_option,
     dropped_count,
     on_unsorted_option,
     open_stream,
@@ -34,11 +35,12 @@ from evslip.io.open import WRITE_FORMATS, write_format
                    "/t_offset, /ms_to_idx).")
 @click.option("--width", type=click.IntRange(min=1), default=None, help="Sensor width of SRC.")
 @click.option("--height", type=click.IntRange(min=1), default=None, help="Sensor height of SRC.")
+@columns_option
 @on_unsorted_option
 @overwrite_option
 def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | None,
-            layout: str | None, width: int | None, height: int | None, on_unsorted: str,
-            overwrite: bool) -> None:
+            layout: str | None, width: int | None, height: int | None, columns: str | None,
+            on_unsorted: str, overwrite: bool) -> None:
     """Convert the recording SRC into DST (text, .npy, .npz, .h5, .bag, .aedat4, ROS 2 folder),
     streaming.
 
@@ -53,7 +55,8 @@ def convert(src: str, dst: str, topic: str | None, chunk_size: int, fmt: str | N
         options["layout"] = layout
     # Ctrl-C is taken between chunks (never inside h5py's callbacks, where it would be lost)
     with deferred_interrupts():
-        with open_stream(src, topic, chunk_size, width, height, on_unsorted) as stream:
+        with open_stream(src, topic, chunk_size, width, height, on_unsorted,
+                         columns) as stream:
             check_interrupt()
             total = len(stream) if hasattr(stream, "__len__") else None
             with progress_bar(f"{os.path.basename(src)} -> {os.path.basename(dst.rstrip('/'))}",

@@ -30,6 +30,16 @@ def on_unsorted_option(command: Any) -> Any:
                         show_default=True, help=ON_UNSORTED_HELP)(command)
 
 
+COLUMNS_HELP = (
+    "Text/CSV input only: the column order, e.g. txyp or xytp. It wins over the file's header "
+    "line, which is then skipped (for a header evslip cannot read, such as other tools' names).")
+
+
+def columns_option(command: Any) -> Any:
+    """``--columns ORDER``: the column order of a text/CSV input (wins over its header)."""
+    return click.option("--columns", default=None, metavar="ORDER", help=COLUMNS_HELP)(command)
+
+
 def geometry_options(command: Any) -> Any:
     """``--width`` / ``--height``: pin the sensor size (events outside it are an error)."""
     command = click.option("--height", type=click.IntRange(min=1), default=None,
@@ -62,14 +72,20 @@ def dropped_count(stream: EventStream) -> int | None:
 
 
 def open_stream(path: str, topic: str | None, chunk_size: int, width: int | None = None,
-                height: int | None = None, on_unsorted: str = "error") -> EventStream:
-    """Open PATH for streaming with the CLI's reader options (``--topic`` only for bags)."""
+                height: int | None = None, on_unsorted: str = "error",
+                columns: str | None = None) -> EventStream:
+    """Open PATH for streaming with the CLI's reader options (``--topic`` only for bags,
+    ``--columns`` only for text/CSV)."""
     options = reader_options(on_unsorted, width, height)
     fmt = detect_format(path)
     if topic is not None:
         if fmt not in _BAG_FORMATS:
             raise ConfigError(f"--topic applies to ROS bags; {path} is {fmt}")
         options["topic"] = topic
+    if columns is not None:
+        if fmt != "text":
+            raise ConfigError(f"--columns applies to text/CSV files; {path} is {fmt}")
+        options["columns"] = columns
     return open_events(path, chunk_size=chunk_size, format=fmt, **options)
 
 

@@ -14,12 +14,17 @@ DAT
     ``p`` (31..28). Size from ``% Width`` / ``% Height`` or ``% geometry``.
 
 Time: the camera's clock in microseconds, with the EVT3 24-bit (16.8 s), EVT2 34-bit and DAT
-32-bit wrap-arounds unwrapped (a time-high field that steps back by more than half its range
+32-bit wrap-arounds unwrapped, plus the header's ``% t0`` (``% T0`` in DAT) when present: faery
+writes its files with times relative to that origin (``zero_t0=True``, its default) and adds it
+back when reading, so evslip does too (``metadata["t0_us"]``); a file without it starts at 0 as
+before (a time-high field that steps back by more than half its range
 is a wrap; a smaller step back is not). evslip needs sorted time: an event older than the
 one before it is an :class:`EventFormatError` naming its byte offset (``on_unsorted="error"``,
 the default), or is dropped and counted (``on_unsorted="drop"``). Events before the first
 time-high word of a RAW file (whose time is unknown) and external triggers are skipped and
-counted (``stream.decoder.skipped_before_time``, ``stream.decoder.triggers``).
+counted (``stream.decoder.skipped_before_time``, ``stream.decoder.triggers``). In EVT 3.0 the
+time is known from the first TIME_HIGH word: a TIME_LOW of 0 may be left out (faery does), as
+OpenEB, faery and the ``evt3`` package read it.
 
 EVT 3.0 decoder (option ``decoder``): ``"evslip"`` is evslip's numba kernel; ``"evt3"`` the
 MIT ``evt3`` package (Rust, extra ``[evt3]``), streamed through its stateful ``Decoder.feed``
@@ -40,12 +45,14 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from evslip.core import EVENT_DTYPE, SensorGeometry
+from evslip.core.columns import INT64_MAX, INT64_MIN
 from evslip.errors import ConfigError, EventFormatError
 from evslip.io.codecs import ChunkFiller, check_on_unsorted, make_decoder, order_and_bounds
 from evslip.io.codecs import _kernels as K
@@ -59,6 +66,40 @@ READ_WORDS = 1 << 20
 CHECK_WORDS = 1 << 15
 #: Values of the ``decoder`` option of :func:`open_raw`.
 RAW_DECODERS = ("auto", "evt3", "evslip")
+
+
+class DecoderFallbackWarning(UserWarning):
+    """``decoder="evt3"`` was asked for, and evslip's own kernel read the file instead (the
+    package's first events differ from evslip's: the reason is in the message and in
+    ``stream.decoder_fallback``)."""
+
+
+def header_t0(entries: list[tuple[str, str]], path: str) -> int:
+    """The ``% t0`` (DAT: ``% T0``) header value in microseconds, 0 when absent. faery writes
+    its EVT 2.0 / 3.0 and DAT files with times relative to it (and its reader adds it)."""
+    values = [v for k, v in entries if k == "t0"]
+    if not values:
+        return 0
+    text = values[-1].strip()
+    if not re.fullmatch(r"[+-]?\d+", text) or not INT64_MIN <= int(text) <= INT64_MAX:
+        raise EventFormatError(f"header line '% t0 {text}' is not an integer number of "
+                               "microseconds", path=path)
+    return int(text)
+
+
+def _shifted(chunks: Iterator[np.ndarray], t0_us: int, path: str) -> Iterator[np.ndarray]:
+    """The chunks with ``t0_us`` added to every time (the reader's own arrays, shifted in
+    place); a time that would leave int64 is an EventFormatError."""
+    for chunk in chunks:
+        if t0_us and chunk.shape[0]:
+            t = chunk["t"]
+            bad = t > INT64_MAX - t0_us if t0_us > 0 else t < INT64_MIN - t0_us
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise EventFormatError(f"t={int(t[k])} us plus the header's t0={t0_us} us does "
+                                       "not fit int64 microseconds", path=path)
+            t += t0_us
+        yield chunk
 
 
 def evt3_package():
@@ -181,6 +222,8 @@ class RawEventStream(EventStream):
             raise EventFormatError("not a Prophesee RAW file: no '%' header", path=self.path,
                                    offset=0)
         self.header = entries
+        #: ``% t0`` of the header (us), added to every time (0 when absent).
+        self.t0_us = header_t0(entries, self.path)
         self.encoding, found = _format_and_geometry(entries, self.path)
         self.format_name = self.encoding
         self._geometry = forced or found
@@ -200,6 +243,8 @@ class RawEventStream(EventStream):
         self.use_package = self.encoding == "evt3" and decoder == "evt3"
         #: ``"evt3"`` or ``"evslip"``: the decoder of the last pass.
         self.decoder_used = "evt3" if self.use_package else "evslip"
+        #: Why evslip's kernel read the file although ``decoder="evt3"`` was asked (else None).
+        self.decoder_fallback: str | None = None
 
     @property
     def geometry(self) -> SensorGeometry:
@@ -209,6 +254,10 @@ class RawEventStream(EventStream):
     def metadata(self) -> dict[str, Any]:
         md = super().metadata
         md["header"] = {k: v for k, v in self.header}
+        md["t0_us"] = self.t0_us
+        md["decoder"] = self.decoder_used
+        if self.decoder_fallback is not None:
+            md["decoder_fallback"] = self.decoder_fallback
         return md
 
     def _new_decoder(self):
@@ -227,7 +276,8 @@ class RawEventStream(EventStream):
 
     def _chunks(self) -> Iterator[np.ndarray]:
         chunks = self._package_chunks() if self.use_package else self._evslip_chunks()
-        return _at_least_one(chunks, self.path, lambda: self.decoder)
+        return _shifted(_at_least_one(chunks, self.path, lambda: self.decoder), self.t0_us,
+                        self.path)
 
     def _evslip_chunks(self) -> Iterator[np.ndarray]:
         """evslip's kernel, decoding straight into the chunks."""
@@ -256,12 +306,18 @@ class RawEventStream(EventStream):
             mine = ours.decode(head_words, offset=self.data_offset)  # errors are exact here
             try:
                 theirs = pkg.feed(head_words)
-            except Exception:  # noqa: BLE001 - any failure: read with evslip's decoder
-                theirs = None
-            if theirs is None or not _same_events(mine, theirs):
-                # the package differs from evslip: evslip's decoder reads the whole file
+                why = None if _same_events(mine, theirs) else (
+                    f"its first {len(theirs.x)} events differ from evslip's {len(mine)}")
+            except Exception as exc:  # noqa: BLE001 - any failure: read with evslip's decoder
+                why = f"it failed on the first words ({type(exc).__name__}: {exc})"
+            if why is not None:
+                # the package differs from evslip: evslip's decoder reads the whole file, and
+                # the caller, who asked for the package, is told
                 f.close()
                 f = None
+                self.decoder_fallback = (f"decoder='evt3': the evt3 package was not used for "
+                                         f"{self.path}, {why}; evslip's EVT3 kernel read it")
+                warnings.warn(self.decoder_fallback, DecoderFallbackWarning, stacklevel=2)
                 yield from self._evslip_chunks()
                 return
             self.decoder_used = "evt3"
@@ -374,6 +430,8 @@ class DatEventStream(EventStream):
                                    "of 8 bytes are supported)", path=self.path, offset=offset + 1)
         self.data_offset = offset + 2
         self.header = entries
+        #: ``% T0`` of the header (us), added to every time (0 when absent).
+        self.t0_us = header_t0(entries, self.path)
         values = {k: v for k, v in entries}
         found = None
         if "width" in values and "height" in values:
@@ -398,8 +456,15 @@ class DatEventStream(EventStream):
     def geometry(self) -> SensorGeometry:
         return self._geometry
 
+    @property
+    def metadata(self) -> dict[str, Any]:
+        md = super().metadata
+        md["t0_us"] = self.t0_us
+        return md
+
     def _chunks(self) -> Iterator[np.ndarray]:
-        return _at_least_one(self._dat_chunks(), self.path, lambda: None)
+        return _shifted(_at_least_one(self._dat_chunks(), self.path, lambda: None), self.t0_us,
+                        self.path)
 
     def _dat_chunks(self) -> Iterator[np.ndarray]:
         self._state = state = K.new_state()  # S_HIGH_RAW: last raw t, S_LOOPS: 32-bit wraps
@@ -485,5 +550,5 @@ def open_dat(path: str | os.PathLike[str], *, chunk_size: int = DEFAULT_CHUNK_SI
     return DatEventStream(path, chunk_size=chunk_size, **options)
 
 
-__all__ = ["CHECK_WORDS", "RAW_DECODERS", "DatEventStream", "RawEventStream", "evt3_package",
-           "open_dat", "open_raw", "read_header"]
+__all__ = ["CHECK_WORDS", "RAW_DECODERS", "DatEventStream", "DecoderFallbackWarning",
+           "RawEventStream", "evt3_package", "header_t0", "open_dat", "open_raw", "read_header"]

@@ -78,27 +78,47 @@ def _parse_columns(columns: str | Iterable[str]) -> np.ndarray:
     return np.array([names.index(r) for r in "txyp"], dtype=np.int64)
 
 
-def _header_roles(line: bytes, path: str, offset: int) -> tuple[np.ndarray, str | None]:
-    """Column roles (and a time unit if a name carries one) from a header line."""
+_SIZE_SUFFIX = re.compile(r"^(?P<name>.+?)@(?P<size>\d+)$")
+
+
+def _header_roles(line: bytes, path: str, offset: int
+                  ) -> tuple[np.ndarray, str | None, SensorGeometry | None]:
+    """Column roles, a time unit if the time column's name carries one (``t_us``), and the
+    sensor size if the x and y names carry it (faery's ``t,x@240,y@180,on``)."""
     names = [n for n in _SPLIT.split(line.strip().lower().replace(b'"', b"")) if n]
     roles: dict[str, int] = {}
+    sizes: dict[str, int] = {}
     unit = None
     for i, raw in enumerate(names):
-        m = _UNIT_SUFFIX.match(raw.decode("utf-8", "replace"))
+        text = raw.decode("utf-8", "replace")
+        size = _SIZE_SUFFIX.match(text)
+        if size is not None:
+            text = size["name"]
+        m = _UNIT_SUFFIX.match(text)
         role = None
         if m is not None:
             role = next((r for r, aliases in _ROLE_NAMES.items() if m["name"] in aliases), None)
-        if role is None or role in roles:
+        if role is None or role in roles or (size is not None and role not in "xy"):
             raise EventFormatError(f"header line {line.strip()[:80]!r} does not name the four "
-                                   "columns t, x, y, p; pass columns='txyp' (in file order)",
+                                   "columns t, x, y, p; pass columns='txyp' (in file order; "
+                                   "CLI: --columns txyp) to read the columns by position",
                                    path=path, offset=offset)
         roles[role] = i
+        if size is not None:
+            sizes[role] = int(size["size"])
         if role == "t" and m["unit"]:
             unit = {"sec": "s", "µs": "us"}.get(m["unit"], m["unit"])
     if len(roles) != 4:
         raise EventFormatError(f"header line {line.strip()[:80]!r} names {len(names)} columns, "
                                "expected t, x, y, p", path=path, offset=offset)
-    return np.array([roles[r] for r in "txyp"], dtype=np.int64), unit
+    geometry = None
+    if len(sizes) == 2:
+        try:
+            geometry = SensorGeometry(sizes["x"], sizes["y"])
+        except ValueError as exc:
+            raise EventFormatError(f"header line {line.strip()[:80]!r}: bad sensor size ({exc})",
+                                   path=path, offset=offset) from None
+    return np.array([roles[r] for r in "txyp"], dtype=np.int64), unit, geometry
 
 
 class TextReader(EventStream):
@@ -121,7 +141,10 @@ class TextReader(EventStream):
         seconds if the first event's time has a decimal point or exponent, integer
         microseconds otherwise (a later fractional time is then an error, not a guess).
     columns:
-        Column order, e.g. ``"xytp"``; default from the header line, else ``"txyp"``.
+        Column order, e.g. ``"xytp"``; default from the header line, else ``"txyp"``. Given,
+        it wins: the header line is then skipped, not interpreted (its unit or size suffixes
+        still count if it can be read). A header may carry the sensor size in the x and y
+        names, as faery writes it: ``t,x@240,y@180,on``.
     on_unsorted:
         ``"error"`` (default): an event older than the one before it raises
         :class:`EventFormatError` with its byte offset and line. ``"drop"``: such events
@@ -164,7 +187,8 @@ class TextReader(EventStream):
         with open(self.path, "rb") as f:
             head = f.read(_PROLOGUE_BYTES)
         tags: dict[str, str] = {}
-        header_roles, header_unit = None, None
+        header_roles, header_unit, header_geometry = None, None, None
+        header_seen = False
         pos = 0
         first = None
         while pos < len(head):
@@ -185,10 +209,17 @@ class TextReader(EventStream):
                         key, _, value = tok.decode("ascii", "replace").partition("=")
                         tags[key] = value
             elif line[:1].isalpha() or line[:1] == b'"':
-                if header_roles is not None:
+                if header_seen:
                     raise EventFormatError(f"a second header line {line[:80]!r}", path=self.path,
                                            offset=pos)
-                header_roles, header_unit = _header_roles(line, self.path, pos)
+                header_seen = True
+                try:
+                    header_roles, header_unit, header_geometry = _header_roles(line, self.path,
+                                                                               pos)
+                except EventFormatError:
+                    if roles is None:  # nothing else says the columns
+                        raise
+                    # columns= given: an unreadable header is only skipped
             else:
                 first = (pos, line)
                 break
@@ -225,6 +256,8 @@ class TextReader(EventStream):
                 else:
                     time_unit, self._int_time_only = "us", True
         self.time_unit = time_unit
+        if self._geometry is None and header_geometry is not None:
+            self._geometry = header_geometry
         if self._geometry is None and "width" in tags and "height" in tags:
             try:
                 self._geometry = SensorGeometry(int(tags["width"]), int(tags["height"]))

@@ -32,7 +32,7 @@ S_TIME_LOW = 1  # low time bits
 S_HIGH_RAW = 2  # last raw time-high field (to detect the wrap-around)
 S_LOOPS = 3  # number of wrap-arounds of the time-high counter
 S_HAS_HIGH = 4  # a time-high word was seen
-S_VALID = 5  # time is known (EVT3: time high then time low seen)
+S_VALID = 5  # time is known (EVT3: once a time high is seen; the time low starts at 0)
 S_ROW = 6  # EVT3: current y; libcaer_cmp: current x
 S_BASE = 7  # vector base (EVT3: x, libcaer_cmp: y)
 S_POL = 8  # vector polarity
@@ -241,6 +241,9 @@ def evt3_decode(words, i0, out_t, out_x, out_y, out_p, n0, width, height, drop, 
                 loops += 1
             high_raw = v
             has_high = 1
+            # the time is known from the first TIME_HIGH: its TIME_LOW may be left out when it
+            # is 0 (faery writes so), and OpenEB, faery and the evt3 package keep those events
+            valid = 1
             th = (loops << 24) | (v << 12)
         elif code == 10:
             if valid:
