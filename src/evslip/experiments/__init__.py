@@ -12,7 +12,7 @@ import importlib
 #: The public names of the stage and the module each lives in.
 _EXPORTS = {
     "evslip.experiments.protocols": (
-        "Experiment", "run_experiment", "build_specs", "aggregate", "trial_seed",
+        "EXPERIMENTS", "Experiment", "run_experiment", "build_specs", "aggregate", "trial_seed",
     ),
     "evslip.experiments.runner": (
         "TrialSpec", "TrialOutcome", "run_one", "run_trials",
