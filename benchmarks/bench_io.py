@@ -9,6 +9,10 @@
 - HDF5: the same events in the evslip layout (gzip level 1 + shuffle), read by evslip
   (chunked, checked, assembled into the event dtype), streamed and whole, vs plain h5py
   reading the four datasets whole;
+- AEDAT4 (when the ``aedat`` decoder is installed): the same events written by evslip's
+  streaming writer (uncompressed, packets of 10,000) vs writing the same 16-byte records with
+  ``ndarray.tofile`` (the byte-copy floor), and read back by evslip (``aedat`` decoder plus
+  evslip's checks) vs dv-processing's ``MonoCameraRecording`` batches (when installed);
 - the rows of ``benchmarks/_bench_io_binary.py`` (bags, EVT3; io-binary's part) when present.
 
 One run per row on this machine, after a warm-up on a small file (numba's compiled kernels
@@ -103,6 +107,39 @@ def _rows(n: int, tmp: Path) -> list[dict]:
     label = f"HDF5 {h5.stat().st_size / 1e6:.0f} MB gzip-1"
     rows += [_row(f"{label}: stream chunks", n, streamed, "h5py: 4 datasets [:]", base),
              _row(f"{label}: read_events", n, whole, "h5py: 4 datasets [:]", base)]
+    if importlib.util.find_spec("aedat") is not None:
+        rows += _aedat4_rows(ev, tmp)
+    return rows
+
+
+def _aedat4_rows(ev: np.ndarray, tmp: Path) -> list[dict]:
+    from evslip.io.aedat_writer import _EVENT
+
+    n = ev.shape[0]
+    out = tmp / "events.aedat4"
+    write_events(tmp / "warm.aedat4", ev[:1000], geometry=DAVIS240C)
+    read_events(tmp / "warm.aedat4")
+    records = np.zeros(n, dtype=_EVENT)
+    records["t"], records["x"], records["y"], records["on"] = ev["t"], ev["x"], ev["y"], ev["p"]
+    floor = _timed(lambda: records.tofile(tmp / "records.bin"))
+    written = _timed(lambda: write_events(out, np.array_split(ev, max(1, n // 100_000)),
+                                          geometry=DAVIS240C))
+    label = f"AEDAT4 {out.stat().st_size / 1e6:.0f} MB uncompressed"
+    rows = [_row(f"{label}: write_events", n, written, "ndarray.tofile of the records", floor)]
+    whole = _timed(lambda: read_events(out))
+    assert np.array_equal(whole[2].events, ev)
+    if importlib.util.find_spec("dv_processing") is not None:
+        import dv_processing as dv
+
+        def dv_read() -> int:
+            rec, count = dv.io.MonoCameraRecording(str(out)), 0
+            while (batch := rec.getNextEventBatch()) is not None:
+                count += batch.numpy().shape[0]
+            return count
+
+        base = _timed(dv_read)
+        assert base[2] == n
+        rows.append(_row(f"{label}: read_events", n, whole, "dv-processing batches", base))
     return rows
 
 
