@@ -336,6 +336,9 @@ class DvNetworkSource(DvInputSource):
             raise ConfigError(f"the port of a DV network stream is 1..65535, got {port!r}")
         if not float(connect_timeout_s) > 0:
             raise ConfigError(f"connect_timeout_s must be positive, got {connect_timeout_s!r}")
+        if stall_timeout_s is not None and not float(stall_timeout_s) > 0:  # before connecting
+            raise ConfigError(f"stall_timeout_s must be positive (or None: never), got "
+                              f"{stall_timeout_s!r}")
         dv = import_dv()
         where = _where(host, port)
         address = resolve_host(host, port)
