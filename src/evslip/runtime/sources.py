@@ -470,6 +470,20 @@ class RosTopicSource(QueueSource):
 ND_EVENT_FIELDS = ("t", "x", "y", "on")
 
 
+def nd_events(raw: np.ndarray) -> np.ndarray:
+    """neuromorphic-drivers polarity events (:data:`ND_EVENT_FIELDS`) as
+    :data:`~evslip.core.EVENT_DTYPE` (a copy); :class:`~evslip.errors.SourceError` when the
+    fields are not those (a driver version this source does not know)."""
+    missing = [f for f in ND_EVENT_FIELDS if f not in (raw.dtype.names or ())]
+    if missing:
+        raise SourceError(f"neuromorphic-drivers polarity events lack the fields {missing} "
+                          f"(dtype {raw.dtype}): an unsupported driver version")
+    events = np.empty(len(raw), dtype=EVENT_DTYPE)
+    events["t"], events["x"], events["y"] = raw["t"], raw["x"], raw["y"]
+    events["p"] = raw["on"]
+    return events
+
+
 def pick_nd_device(listed: list[Any], serial: str | None) -> Any:
     """The device to open among ``neuromorphic_drivers.list_devices()``: the first usable one,
     or the one with ``serial``; :class:`~evslip.errors.SourceError` saying what was found
@@ -539,17 +553,10 @@ class NeuromorphicDriversSource(QueueSource):
         raw = getattr(packet, "polarity_events", None)
         if raw is None or len(raw) == 0:
             return None
-        missing = [f for f in ND_EVENT_FIELDS if f not in (raw.dtype.names or ())]
-        if missing:
-            raise SourceError(f"neuromorphic-drivers polarity events lack the fields {missing} "
-                              f"(dtype {raw.dtype}): an unsupported driver version")
         overflow = getattr(packet, "polarity_events_overflow_indices", None)
         if overflow is not None:
             self.overflows += len(overflow)
-        events = np.empty(len(raw), dtype=EVENT_DTYPE)
-        events["t"], events["x"], events["y"] = raw["t"], raw["x"], raw["y"]
-        events["p"] = raw["on"]
-        return events
+        return nd_events(raw)
 
     def _read(self) -> None:
         name = f"the neuromorphic-drivers camera {self.metadata['serial']}"
