@@ -37,8 +37,8 @@ Others' layouts read, detected from the datasets present (``metadata["layout"]``
     -1 / 1); the left camera.
 ``other``
     four 1-D datasets ``t, x, y, p`` (aliases ``ts``/``timestamp``, ``pol``/``polarity``) in
-    ``/events``, at the root or in ``/CD/events``; or one compound dataset ``/events`` or
-    ``/CD/events`` with those fields.
+    ``/events``, at the root or in ``/CD/events``; or one compound dataset ``/events`` with
+    those fields.
 
 Without ``width``/``height`` (or ``sensor_width``/``sensor_height``, or Metavision's
 ``geometry``) attributes, the sensor is inferred from the events (``docs/formats.md``).
