@@ -142,6 +142,10 @@ def test_a_recording_is_still_a_recording_and_run_options_are_refused(run_made, 
     assert not is_runlog(h5)
     assert main(["info", str(h5), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["events"] == len(slip_recording(seed=1))
+    renamed = tmp_path / "run.log"  # found by its content, not its name
+    renamed.write_bytes(log.read_bytes())
+    assert main(["info", str(renamed), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["kind"] == "evslip-runlog"
     assert main(["info", str(log), "--topic", "/events"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "run log" in err and "Traceback" not in err

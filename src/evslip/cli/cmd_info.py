@@ -8,8 +8,21 @@ import click
 
 from evslip.cli.checks import CHUNK_SIZE
 from evslip.cli.io_options import geometry_options, on_unsorted_option, open_stream, summarize
-from evslip.errors import ConfigError
-from evslip.io import DEFAULT_CHUNK_SIZE
+from evslip.errors import ConfigError, EvslipError
+from evslip.io import DEFAULT_CHUNK_SIZE, detect_format
+
+
+def _is_runlog(path: str) -> bool:
+    """``path`` is an evslip run log; h5py and the runtime are imported only for an HDF5 file
+    (``evslip info`` of a text or bag recording starts as fast as before)."""
+    try:
+        if detect_format(path) != "hdf5":
+            return False
+    except (OSError, EvslipError):  # the reader's own error follows, with its message
+        return False
+    from evslip.runtime.runlog import is_runlog
+
+    return is_runlog(path)
 
 
 @click.command("info")
@@ -25,9 +38,9 @@ def info(path: str, topic: str | None, as_json: bool, chunk_size: int, on_unsort
     """Describe the event recording PATH: counts, time span, rate, sensor size, bag topics;
     or the run log PATH written by ``evslip run --log``: its source, task, stages, episodes,
     commands, latency and faults."""
-    from evslip.runtime.runlog import is_runlog, read_runlog  # h5py only for info
+    if _is_runlog(path):
+        from evslip.runtime.runlog import read_runlog
 
-    if is_runlog(path):
         given = [name for name, value in (("--topic", topic), ("--width", width),
                                           ("--height", height)) if value is not None]
         given += ["--on-unsorted"] if on_unsorted != "error" else []
