@@ -86,8 +86,6 @@ from evslip.errors import ConfigError, SourceError  # noqa: E402
 from evslip.io import read_events, write_events  # noqa: E402
 from evslip.runtime import dv_sources  # noqa: E402
 from evslip.runtime.dv_sources import (  # noqa: E402
-    DvCameraSource,
-    DvNetworkSource,
     dv_events,
     dv_message,
     parse_dv_address,
@@ -96,7 +94,7 @@ from evslip.runtime.dv_sources import (  # noqa: E402
 from evslip.runtime.pipeline import Pipeline  # noqa: E402
 from evslip.runtime.runlog import RunLogWriter, read_runlog  # noqa: E402
 from evslip.runtime.runner import run  # noqa: E402
-from evslip.runtime.sources import make_source  # noqa: E402
+from evslip.runtime.sources import DvCameraSource, DvNetworkSource, make_source  # noqa: E402
 from evslip.runtime.stages import TaskScript  # noqa: E402
 from runtime.helpers import commands_of, offline_reference, run_replay, windows_of  # noqa: E402
 from runtime.synthetic import slip_recording  # noqa: E402
@@ -435,9 +433,5 @@ def test_camera_choice_by_serial_or_dv_name():
         pick_dv_camera([], "")
 
 
-def test_the_source_classes_are_importable_from_sources():
-    from evslip.runtime import sources
-
-    assert sources.DvCameraSource is DvCameraSource
-    assert sources.DvNetworkSource is DvNetworkSource
+def test_the_dv_package_is_imported_on_use():
     assert dv_sources.import_dv() is dv

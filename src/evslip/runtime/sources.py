@@ -16,13 +16,13 @@ reached it, used for the latency figures.
   arrives for ``stall_timeout_s`` it still advances time, so windows close on time.
 - :class:`RosTopicSource`: a ROS 1 ``dvs_msgs/EventArray`` topic (raw bytes decoded with numpy)
   into a :class:`QueueSource`.
-- :class:`~evslip.runtime.dv_sources.DvCameraSource` (iniVation cameras through
-  ``dv-processing`` 2.x), :class:`~evslip.runtime.dv_sources.DvNetworkSource` (DV's TCP event
-  stream, ``dv+tcp://HOST:PORT``), both in :mod:`evslip.runtime.dv_sources` and importable from
-  here, and :class:`NeuromorphicDriversSource` (Prophesee and iniVation through
-  ``neuromorphic-drivers``): optional packages, not dependencies of evslip; a missing package is
-  a :class:`~evslip.errors.MissingDependencyError`, a missing camera a
-  :class:`~evslip.errors.SourceError`, both with a plain message (see ``docs/live-sources.md``).
+- :class:`DvCameraSource` (iniVation cameras through ``dv-processing`` 2.x),
+  :class:`DvNetworkSource` (DV's TCP event stream, ``dv+tcp://HOST:PORT``; their dv-processing
+  helpers are in :mod:`evslip.runtime.dv_sources`) and :class:`NeuromorphicDriversSource`
+  (Prophesee and iniVation through ``neuromorphic-drivers``): optional packages, not
+  dependencies of evslip; a missing package is a :class:`~evslip.errors.MissingDependencyError`,
+  a missing camera a :class:`~evslip.errors.SourceError`, both with a plain message (see
+  ``docs/live-sources.md``).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ import numpy as np
 from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry, empty_events
 from evslip.errors import ConfigError, MissingDependencyError, SourceError
 from evslip.io.stream import EventStream
+from evslip.runtime import dv_sources as _dv
 from evslip.runtime.runlog import WRENCH_DTYPE
 
 _NO_EVENTS = empty_events(0)
@@ -592,17 +593,183 @@ class NeuromorphicDriversSource(QueueSource):
             self._thread.join(2.0)
 
 
-#: Classes that live in :mod:`evslip.runtime.dv_sources` (they need dv-processing's helpers),
-#: importable from here too; loaded on first use, as the module imports this one.
-_DV_CLASSES = ("DvCameraSource", "DvNetworkSource")
+class DvInputSource(QueueSource):
+    """A :class:`QueueSource` fed from a dv-processing input (a camera or a network reader) by
+    a reader thread that polls ``getNextEventBatch()`` (non-blocking in dv-processing: it
+    returns ``None`` when nothing is buffered) every ``poll_s``.
+
+    Event times are kept as the input gives them (microseconds, DV's clock: Unix time), as in
+    the AEDAT4 files DV records, so a live run and a run on the recording of the same stream
+    have the same windows. The geometry is the input's own event resolution.
+
+    The stream ends (the iterator stops, :attr:`end_reason` says why) when the input stops
+    running: a camera unplugged, the network writer gone. While it runs but sends nothing, the
+    stall clock keeps windows closing. A failure of the library while reading is raised by the
+    iterator as a :class:`~evslip.errors.SourceError` after the events received before it.
+    """
+
+    def __init__(self, dv_input: Any, *, what: str, stall_timeout_s: float | None,
+                 metadata: dict, poll_s: float = _dv.POLL_S) -> None:
+        resolution = dv_input.getEventResolution()
+        if resolution is None:
+            raise SourceError(f"{what} does not say its event resolution")
+        width, height = (int(v) for v in resolution)
+        super().__init__(SensorGeometry(width, height), stall_timeout_s=stall_timeout_s,
+                         metadata=metadata)
+        self.what = what
+        self.poll_s = float(poll_s)
+        self.n_received = 0
+        self._input = dv_input
+        self._error: SourceError | None = None
+        self._thread = threading.Thread(target=self._read, daemon=True, name="evslip-dv-reader")
+        self._thread.start()
+
+    def _read(self) -> None:
+        dv_input = self._input
+        reason = None
+        try:
+            while not self.closed:
+                batch = dv_input.getNextEventBatch()
+                if batch is None:
+                    if not dv_input.isRunning():
+                        # the input stopped; take what it still buffers, then end
+                        while (batch := dv_input.getNextEventBatch()) is not None:
+                            self._deliver(batch)
+                        reason = self._stopped_reason()
+                        break
+                    time.sleep(self.poll_s)
+                    continue
+                self._deliver(batch)
+        except Exception as exc:  # the library's own RuntimeErrors: a corrupt packet, USB
+            self._error = SourceError(f"{self.what} failed after {self.n_received} events: "
+                                      f"{_dv.dv_message(exc)}")
+            reason = str(self._error)
+        finally:
+            if reason is None:
+                reason = f"{self.what}: closed after {self.n_received} events"
+            if self.end_reason is None:
+                self.end_reason = reason
+            QueueSource.close(self)
+
+    def _deliver(self, batch: Any) -> None:
+        if batch.size():
+            events = _dv.dv_events(batch.numpy())
+            self.n_received += events.shape[0]
+            self.put(events)
+
+    def _stopped_reason(self) -> str:
+        return f"{self.what} stopped after {self.n_received} events"
+
+    def __iter__(self):
+        yield from super().__iter__()
+        if self._error is not None:
+            raise self._error
+
+    def close(self) -> None:
+        """Stop reading and release the input (the camera, the network connection)."""
+        if self.end_reason is None and not self.closed:
+            self.end_reason = f"{self.what}: closed after {self.n_received} events"
+        QueueSource.close(self)
+        if threading.current_thread() is not self._thread:
+            self._thread.join(_dv.JOIN_S)
+            if not self._thread.is_alive():
+                self._input = None  # the library object goes: camera released, socket closed
 
 
-def __getattr__(name: str) -> Any:
-    if name in _DV_CLASSES:
-        from evslip.runtime import dv_sources
+class DvCameraSource(DvInputSource):
+    """A live iniVation camera (DAVIS, DVXplorer...) through dv-processing 2.x.
 
-        return getattr(dv_sources, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    Parameters
+    ----------
+    camera_name:
+        Serial number (``00000499``) or DV camera name (``DAVIS346_00000499``); empty: the
+        first camera found.
+    stall_timeout_s:
+        See :class:`~evslip.runtime.sources.QueueSource` (a camera that stops sending).
+    """
+
+    def __init__(self, camera_name: str = "", *, stall_timeout_s: float | None = 0.05) -> None:
+        dv = _dv.import_dv()
+        try:
+            descriptors = list(dv.io.camera.discover())
+        except Exception as exc:
+            raise SourceError(f"no iniVation camera found: listing USB cameras failed "
+                              f"({_dv.dv_message(exc)})") from exc
+        descriptor = _dv.pick_dv_camera(descriptors, camera_name)
+        try:
+            camera = dv.io.camera.open(descriptor)
+        except Exception as exc:
+            raise SourceError(f"the iniVation camera {_dv.camera_label(descriptor)} was found but "
+                              f"could not be opened: {_dv.dv_message(exc)} (in use by another "
+                              f"program?)") from exc
+        if not camera.isEventStreamAvailable():
+            raise SourceError(f"the iniVation camera {camera.getCameraName()} gives no event "
+                              "stream")
+        name = camera.getCameraName()
+        super().__init__(camera, what=f"the iniVation camera {name}",
+                         stall_timeout_s=stall_timeout_s,
+                         metadata={"format": "dv-camera", "camera": name})
+
+    def _stopped_reason(self) -> str:
+        return f"{self.what} stopped after {self.n_received} events (unplugged?)"
+
+
+class DvNetworkSource(DvInputSource):
+    """The event stream of a DV network output (TCP), e.g. DV's *Network TCP server* output
+    module, or a ``dv.io.NetworkWriter`` of another program.
+
+    Parameters
+    ----------
+    host, port:
+        Where the writer listens (a name or an address).
+    stall_timeout_s:
+        See :class:`~evslip.runtime.sources.QueueSource`: the writer is connected but silent.
+        Over a network, raise it above the link's worst hiccup, or windows close ahead of
+        late events, which are then dropped (``none``: only the stream closes windows).
+    connect_timeout_s:
+        Limit on reaching the writer and receiving its stream header.
+
+    Only plain TCP streams: DV's encrypted (TLS) output needs certificates this source does not
+    take.
+    """
+
+    def __init__(self, host: str, port: int, *, stall_timeout_s: float | None = 0.05,
+                 connect_timeout_s: float = _dv.CONNECT_TIMEOUT_S) -> None:
+        if not isinstance(port, int) or not 0 < port < 65536:
+            raise ConfigError(f"the port of a DV network stream is 1..65535, got {port!r}")
+        if not float(connect_timeout_s) > 0:
+            raise ConfigError(f"connect_timeout_s must be positive, got {connect_timeout_s!r}")
+        if stall_timeout_s is not None and not float(stall_timeout_s) > 0:  # before connecting
+            raise ConfigError(f"stall_timeout_s must be positive (or None: never), got "
+                              f"{stall_timeout_s!r}")
+        dv = _dv.import_dv()
+        where = _dv.format_address(host, port)
+        address = _dv.resolve_host(host, port)
+        _dv.probe_dv_stream(address, port, timeout_s=float(connect_timeout_s), where=where)
+        try:
+            reader = dv.io.NetworkReader(address, port)
+        except Exception as exc:
+            raise SourceError(f"DV network stream {where}: {_dv.dv_message(exc)}") from exc
+        if not reader.isEventStreamAvailable():
+            raise SourceError(f"DV network stream {where} carries no events (an output of "
+                              "another kind: frames, IMU...?)")
+        camera = reader.getCameraName()
+        super().__init__(reader, what=f"the DV network stream {where}",
+                         stall_timeout_s=stall_timeout_s,
+                         metadata={"format": "dv-network", "address": where, "camera": camera})
+        self.host, self.port = host, port
+
+    @classmethod
+    def from_url(cls, spec: str, **kwargs: Any) -> DvNetworkSource:
+        """From ``dv+tcp://HOST:PORT[?stall_timeout_s=S|none]`` (``evslip run``'s SOURCE)."""
+        host, port, options = _dv.parse_dv_address(spec)
+        if "stall_timeout_s" in options:
+            kwargs.setdefault("stall_timeout_s", _dv.stall_option(options["stall_timeout_s"]))
+        return cls(host, port, **kwargs)
+
+    def _stopped_reason(self) -> str:
+        return (f"{self.what} ended: the writer closed the connection after "
+                f"{self.n_received} events")
 
 
 def make_source(spec: str | os.PathLike[str], *, speed: float | None = None, window_us: int = 500,
@@ -630,12 +797,8 @@ def make_source(spec: str | os.PathLike[str], *, speed: float | None = None, win
     if sep and kind == "ros":
         return RosTopicSource(rest or "/dvs/events")
     if sep and kind == "dv":
-        from evslip.runtime.dv_sources import DvCameraSource
-
         return DvCameraSource(rest)
     if sep and kind == "dv+tcp":
-        from evslip.runtime.dv_sources import DvNetworkSource
-
         return DvNetworkSource.from_url(text)
     if sep and kind == "nd":
         return NeuromorphicDriversSource(rest or None)
