@@ -44,6 +44,7 @@ def _writer_main(argv: list[str]) -> None:
     (the reader is connected then). MODE ``end``: sends all, then exits (the connection
     closes) on a second line. MODE ``linger``: sends all, then exits :data:`LINGER_S` later.
     MODE ``pause``: sends the first half, then stays connected and silent until killed.
+    MODE ``frames``: a frame stream instead (no events), connected until killed.
 
     Why the writer waits before closing: dv-processing's reader drops the packets it has
     received but not yet handed out when the connection closes, and the reader thread may be
@@ -53,9 +54,14 @@ def _writer_main(argv: list[str]) -> None:
 
     port, path, width, height, mode = int(argv[0]), argv[1], int(argv[2]), int(argv[3]), argv[4]
     events = np.load(path)
-    stream = dvp.io.Stream.EventStream(0, "events", "DAVIS_evslip_test", (width, height))
+    if mode == "frames":
+        stream = dvp.io.Stream.FrameStream(0, "frames", "DAVIS_evslip_test", (width, height))
+    else:
+        stream = dvp.io.Stream.EventStream(0, "events", "DAVIS_evslip_test", (width, height))
     writer = dvp.io.NetworkWriter("127.0.0.1", port, stream)
     print("ready", flush=True)
+    if mode == "frames":
+        time.sleep(HANG_S)
     sys.stdin.readline()
     stop = events.shape[0] // 2 if mode == "pause" else events.shape[0]
     for i in range(0, stop, PACKET_EVENTS):
@@ -294,6 +300,12 @@ def test_a_silent_then_vanished_writer_stalls_then_ends(synthetic, tmp_path, wri
     source.close()
 
 
+def test_a_stream_without_events_is_refused(synthetic, tmp_path, writers):
+    w = writers(synthetic.events[:10], tmp_path, mode="frames")
+    with pytest.raises(SourceError, match=rf"127\.0\.0\.1:{w.port} carries no events"):
+        make_source(w.url)
+
+
 def test_refused_connection_names_the_address():
     port = free_port()  # nothing listens there
     with pytest.raises(SourceError, match=rf"127\.0\.0\.1:{port}: connection refused"):
@@ -327,7 +339,11 @@ def test_a_server_that_never_answers_times_out():
             DvNetworkSource("127.0.0.1", port, connect_timeout_s=0.3)
 
 
-def test_a_server_that_is_not_dv_is_refused():
+@pytest.mark.parametrize("reply, message", [
+    (b"HTTP/1.1 400 Bad Request\r\n\r\n", "does not speak DV's protocol"),
+    (b"", "closed the connection without a stream header"),  # e.g. a writer's client limit
+])
+def test_a_server_that_is_not_a_dv_writer_is_refused(reply, message):
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen()
@@ -335,13 +351,13 @@ def test_a_server_that_is_not_dv_is_refused():
 
     def answer():
         conn, _ = server.accept()
-        conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
+        conn.sendall(reply)
         conn.close()
 
     t = threading.Thread(target=answer, daemon=True)
     t.start()
     try:
-        with pytest.raises(SourceError, match="does not speak DV's protocol"):
+        with pytest.raises(SourceError, match=message):
             DvNetworkSource("127.0.0.1", port, connect_timeout_s=5.0)
     finally:
         t.join(HANG_S)

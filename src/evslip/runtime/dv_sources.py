@@ -176,6 +176,10 @@ def probe_dv_stream(address: str, port: int, *, timeout_s: float = CONNECT_TIMEO
                           "unreachable, a firewall, or not a DV stream)") from None
     except OSError as exc:
         raise SourceError(f"DV network stream {where}: {exc.strerror or exc}") from None
+    if not head:
+        raise SourceError(f"DV network stream {where}: the server closed the connection without "
+                          "a stream header (a DV output already serving its maximum number of "
+                          "clients?)")
     if head[8:12] != _HEADER_ID:
         raise SourceError(f"DV network stream {where}: the server there does not speak DV's "
                           f"protocol (no dv-processing stream header; got {len(head)} bytes)")
