@@ -58,7 +58,11 @@ def _writer_main(argv: list[str]) -> None:
         stream = dvp.io.Stream.FrameStream(0, "frames", "DAVIS_evslip_test", (width, height))
     else:
         stream = dvp.io.Stream.EventStream(0, "events", "DAVIS_evslip_test", (width, height))
-    writer = dvp.io.NetworkWriter("127.0.0.1", port, stream)
+    try:
+        writer = dvp.io.NetworkWriter("127.0.0.1", port, stream)
+    except RuntimeError:  # the port was taken since the test found it free
+        print("busy", flush=True)
+        return
     print("ready", flush=True)
     if mode == "frames":
         time.sleep(HANG_S)
@@ -124,15 +128,20 @@ class Writer:
                  geometry: SensorGeometry = DAVIS240C) -> None:
         path = tmp_path / f"writer-{mode}.npy"
         np.save(path, events)
-        self.port = free_port()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-u", __file__, str(self.port), str(path), str(geometry.width),
-             str(geometry.height), mode],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=REPO)
-        self.watchdog = threading.Timer(HANG_S, self.proc.kill)
-        self.watchdog.daemon = True
-        self.watchdog.start()
-        assert self.proc.stdout.readline().strip() == "ready"
+        for _attempt in range(5):  # another process may take the free port first
+            self.port = free_port()
+            self.proc = subprocess.Popen(
+                [sys.executable, "-u", __file__, str(self.port), str(path), str(geometry.width),
+                 str(geometry.height), mode],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=REPO)
+            self.watchdog = threading.Timer(HANG_S, self.proc.kill)
+            self.watchdog.daemon = True
+            self.watchdog.start()
+            answer = self.proc.stdout.readline().strip()
+            if answer != "busy":
+                break
+            self.stop()
+        assert answer == "ready", answer
         self.url = f"dv+tcp://127.0.0.1:{self.port}"
 
     def go(self) -> None:
