@@ -412,6 +412,7 @@ def test_dv_processing_has_the_calls_the_sources_make():
     store = dv.EventStore()
     store.push_back(1_700_000_000_000_001, 3, 4, True)
     store.push_back(1_700_000_000_000_005, 345, 259, False)
+    assert store.size() == 2
     raw = store.numpy()
     assert raw.dtype.names == ("timestamp", "x", "y", "polarity")
     events = dv_events(raw)
