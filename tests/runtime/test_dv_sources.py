@@ -188,9 +188,13 @@ def synthetic():
 
 
 def _live_run(source, task, log_path):
+    """``evslip run``'s loop on ``source``; also returns the events the pipeline accepted."""
+    accepted = []
     pipeline = Pipeline(task, geometry=source.geometry,
-                        log=RunLogWriter(log_path, window_us=task.window_us))
+                        log=RunLogWriter(log_path, window_us=task.window_us),
+                        event_tap=lambda events, _labels: accepted.append(events.copy()))
     report = run(source, pipeline)
+    pipeline.accepted = np.concatenate(accepted)
     return pipeline, report
 
 
@@ -218,6 +222,8 @@ def test_network_stream_of_a_synthetic_slip_same_as_replay(synthetic, tmp_path, 
     live, report = _live_run(source, SYN_TASK, tmp_path / "live.h5")
     assert report.status == "complete"
     assert source.n_received == synthetic.events.shape[0]
+    # every event, its time (DV's clock: no origin moved), place and polarity as written
+    assert np.array_equal(live.accepted, synthetic.events)
     assert "writer closed the connection" in source.end_reason
     reference = run_replay(synthetic, SYN_TASK, log=RunLogWriter(tmp_path / "ref.h5"))
     reference.close()
@@ -235,6 +241,7 @@ def test_network_stream_of_a_real_recording_same_as_replay(shared_data, tmp_path
     w.close_when(source, ea.events.shape[0])
     live, report = _live_run(source, REAL_TASK, tmp_path / "live.h5")
     assert report.status == "complete" and source.n_received == ea.events.shape[0]
+    assert np.array_equal(live.accepted, ea.events)
     reference = run_replay(ea, REAL_TASK, log=RunLogWriter(tmp_path / "ref.h5"))
     reference.close()
     assert len(reference.episodes) >= 2
