@@ -16,6 +16,7 @@ from evslip.cli.checks import (
     overwrite_option,
 )
 from evslip.cli.io_options import (
+    columns_option,
     dropped_count,
     geometry_options,
     on_unsorted_option,
@@ -84,6 +85,8 @@ def _read_wrench(path: str, fmt: str, topic: str | None):
               help="Least noise threshold in events per window (see docs/detection.md).")
 @click.option("--features/--no-features", "with_features", default=None,
               help="Also label features for the baseline (to plot them); default: when needed.")
+@click.option("--topic", default=None,
+              help="Event topic of a ROS bag input (default: found by message type).")
 @click.option("--ft-topic", default=None,
               help="WrenchStamped topic of a bag input (default: the bag's only one, if any).")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
@@ -95,11 +98,11 @@ def _read_wrench(path: str, fmt: str, topic: str | None):
 @click.option("--json", "as_json", is_flag=True, help="Print the result JSON on stdout.")
 @overwrite_option
 @on_unsorted_option
+@columns_option
 @geometry_options
 def detect(input_path, approach, detector, preset, window_us, step_us, sampling_s, old_sampling,
-           sbias, floor,
-           with_features, ft_topic, out_path, windows_path, plot_path, as_json, overwrite,
-           on_unsorted, width, height):
+           sbias, floor, with_features, topic, ft_topic, out_path, windows_path, plot_path,
+           as_json, overwrite, on_unsorted, columns, width, height):
     """Detect incipient and gross slip in the recording IN (any format evslip reads)."""
     from evslip.detection.pipeline import detect as run_detect
     from evslip.io import detect_format, open_events
@@ -112,17 +115,17 @@ def detect(input_path, approach, detector, preset, window_us, step_us, sampling_
     figure_path(plot_path, "--plot")
     outputs = {"--out": out_path, "--windows": windows_path, "--plot": plot_path}
     check_outputs(outputs, inputs={"IN": input_path}, overwrite=overwrite)
-    options = reader_options(on_unsorted, width, height)
+    options = reader_options(on_unsorted, width, height, path=input_path, topic=topic,
+                             columns=columns)
     # The F/T series first: a missing topic is reported before the (longer) event decoding.
     wrench = _read_wrench(input_path, detect_format(input_path), ft_topic)
-    # Streamed chunk by chunk (memory bounded by a chunk and the per-window results). The
-    # figure's edge/corner panels are drawn when the result holds labels (evslip.viz), so
-    # --plot keeps them: 1 byte per event.
+    # Streamed chunk by chunk: memory bounded by a chunk and the per-window results (the
+    # figure draws the per-window counts; no per-event labels are kept).
     with open_events(input_path, **options) as stream:
         result = run_detect(stream, approach=approach, detector=detector, preset=preset,
                             window_us=window_us, step_us=step_us, sampling=start_end,
                             sbias=sbias, floor=floor, with_features=with_features,
-                            wrench=wrench, keep_labels=plot_path is not None)
+                            wrench=wrench, keep_labels=False)
         dropped = dropped_count(stream) if on_unsorted == "drop" else None
     if on_unsorted == "drop":
         click.echo(f"note: dropped {'an unknown number of' if dropped is None else f'{dropped:,}'} "

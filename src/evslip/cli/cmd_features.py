@@ -15,6 +15,7 @@ import numpy as np
 
 from evslip.cli.checks import CHUNK_SIZE, check_outputs, overwrite_option
 from evslip.cli.io_options import (
+    columns_option,
     dropped_count,
     geometry_options,
     on_unsorted_option,
@@ -67,7 +68,7 @@ class LabelsFile:
 
 def label_recording(path: str, *, detector: str, preset: str | None, chunk_size: int,
                     topic: str | None = None, on_unsorted: str = "error",
-                    geometry: SensorGeometry | None = None,
+                    geometry: SensorGeometry | None = None, columns: str | None = None,
                     on_labels: Callable[[np.ndarray], None] | None = None) -> dict[str, Any]:
     """Run a detector over a recording chunk by chunk; a summary dict.
 
@@ -79,6 +80,8 @@ def label_recording(path: str, *, detector: str, preset: str | None, chunk_size:
     dropped ones in ``dropped``.
     """
     options: dict[str, Any] = {} if topic is None else {"topic": topic}
+    if columns is not None:
+        options["columns"] = columns
     if geometry is not None:
         options["geometry"] = geometry
     if on_unsorted != "error":
@@ -137,18 +140,20 @@ def label_recording(path: str, *, detector: str, preset: str | None, chunk_size:
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @overwrite_option
 @on_unsorted_option
+@columns_option
 @geometry_options
 def features(path: str, detector: str, preset: str | None, out: str | None, topic: str | None,
              chunk_size: int, as_json: bool, overwrite: bool, on_unsorted: str,
-             width: int | None, height: int | None) -> None:
+             columns: str | None, width: int | None, height: int | None) -> None:
     """Label each event of PATH with e-Harris, e-FAST or ARC*; print counts and speed."""
     if out is not None and Path(out).suffix != ".npy":
         raise ConfigError(f"--out must be a .npy file, got {out}")
     check_outputs({"--out": out}, inputs={"PATH": path}, overwrite=overwrite)
-    options = reader_options(on_unsorted, width, height)
+    options = reader_options(on_unsorted, width, height, path=path, topic=topic,
+                             columns=columns)
     run = functools.partial(label_recording, path, detector=detector, preset=preset,
                             chunk_size=chunk_size, topic=topic, on_unsorted=on_unsorted,
-                            geometry=options.get("geometry"))
+                            geometry=options.get("geometry"), columns=columns)
     # Ctrl-C is taken between chunks; the labels are written as they are produced, aside, and
     # renamed into place once complete (an error or Ctrl-C leaves no file)
     with deferred_interrupts():

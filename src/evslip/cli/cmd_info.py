@@ -7,7 +7,13 @@ import json
 import click
 
 from evslip.cli.checks import CHUNK_SIZE
-from evslip.cli.io_options import geometry_options, on_unsorted_option, open_stream, summarize
+from evslip.cli.io_options import (
+    columns_option,
+    geometry_options,
+    on_unsorted_option,
+    open_stream,
+    summarize,
+)
 from evslip.errors import ConfigError, EvslipError
 from evslip.io import DEFAULT_CHUNK_SIZE, detect_format
 
@@ -32,9 +38,10 @@ def _is_runlog(path: str) -> bool:
 @click.option("--chunk-size", type=CHUNK_SIZE, default=DEFAULT_CHUNK_SIZE,
               show_default=True, help="Events read per chunk.")
 @on_unsorted_option
+@columns_option
 @geometry_options
 def info(path: str, topic: str | None, as_json: bool, chunk_size: int, on_unsorted: str,
-         width: int | None, height: int | None) -> None:
+         columns: str | None, width: int | None, height: int | None) -> None:
     """Describe the event recording PATH: counts, time span, rate, sensor size, bag topics;
     or the run log PATH written by ``evslip run --log``: its source, task, stages, episodes,
     commands, latency and faults."""
@@ -42,7 +49,8 @@ def info(path: str, topic: str | None, as_json: bool, chunk_size: int, on_unsort
         from evslip.runtime.runlog import read_runlog
 
         given = [name for name, value in (("--topic", topic), ("--width", width),
-                                          ("--height", height)) if value is not None]
+                                          ("--height", height), ("--columns", columns))
+                 if value is not None]
         given += ["--on-unsorted"] if on_unsorted != "error" else []
         if given:
             raise ConfigError(f"{', '.join(given)} apply to event recordings; {path} is an "
@@ -50,7 +58,7 @@ def info(path: str, topic: str | None, as_json: bool, chunk_size: int, on_unsort
         log = read_runlog(path)
         click.echo(json.dumps(log.overview(), allow_nan=False) if as_json else log.describe())
         return
-    with open_stream(path, topic, chunk_size, width, height, on_unsorted) as stream:
+    with open_stream(path, topic, chunk_size, width, height, on_unsorted, columns) as stream:
         summary = summarize(stream, on_unsorted)
     if as_json:
         click.echo(json.dumps(summary))

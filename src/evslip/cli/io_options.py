@@ -50,8 +50,10 @@ def geometry_options(command: Any) -> Any:
 
 
 def reader_options(on_unsorted: str = "error", width: int | None = None,
-                   height: int | None = None) -> dict[str, Any]:
-    """The reader options (``geometry``, ``on_unsorted``) asked for by the CLI flags."""
+                   height: int | None = None, *, path: str | None = None,
+                   topic: str | None = None, columns: str | None = None) -> dict[str, Any]:
+    """The reader options (``geometry``, ``on_unsorted``, ``topic``, ``columns``) asked for by
+    the CLI flags; ``--topic`` only for a bag ``path``, ``--columns`` only for a text one."""
     options: dict[str, Any] = {}
     if width is not None or height is not None:
         if width is None or height is None:
@@ -62,6 +64,16 @@ def reader_options(on_unsorted: str = "error", width: int | None = None,
             raise ConfigError(f"--width/--height: {exc}") from None
     if on_unsorted != "error":  # the readers' default; only "drop" needs saying
         options["on_unsorted"] = on_unsorted
+    if topic is not None or columns is not None:
+        fmt = detect_format(path)
+        if topic is not None:
+            if fmt not in _BAG_FORMATS:
+                raise ConfigError(f"--topic applies to ROS bags; {path} is {fmt}")
+            options["topic"] = topic
+        if columns is not None:
+            if fmt != "text":
+                raise ConfigError(f"--columns applies to text/CSV files; {path} is {fmt}")
+            options["columns"] = columns
     return options
 
 
@@ -76,17 +88,9 @@ def open_stream(path: str, topic: str | None, chunk_size: int, width: int | None
                 columns: str | None = None) -> EventStream:
     """Open PATH for streaming with the CLI's reader options (``--topic`` only for bags,
     ``--columns`` only for text/CSV)."""
-    options = reader_options(on_unsorted, width, height)
-    fmt = detect_format(path)
-    if topic is not None:
-        if fmt not in _BAG_FORMATS:
-            raise ConfigError(f"--topic applies to ROS bags; {path} is {fmt}")
-        options["topic"] = topic
-    if columns is not None:
-        if fmt != "text":
-            raise ConfigError(f"--columns applies to text/CSV files; {path} is {fmt}")
-        options["columns"] = columns
-    return open_events(path, chunk_size=chunk_size, format=fmt, **options)
+    options = reader_options(on_unsorted, width, height, path=path, topic=topic,
+                             columns=columns)
+    return open_events(path, chunk_size=chunk_size, format=detect_format(path), **options)
 
 
 def progress_bar(what: str, total: int | None) -> Progress:

@@ -50,7 +50,7 @@ def plot_detection(result: DetectionResult, path: str | os.PathLike[str] | None 
     """
     t0 = result.origin_us
     channels = ["raw"]
-    if result.labels is not None:
+    if result.detector is not None:  # edge and corner counts exist (labels need not be kept)
         channels += ["edge", "corner"]
     has_ft = result.force is not None and result.force.t_us.size > 0
     n_panels = len(channels) + 1 + int(has_ft)
