@@ -3,7 +3,7 @@
 calls the camera and network sources make, and the camera-less open.
 
 Run as a script, this file is that writer: ``python test_dv_sources.py PORT EVENTS.npy WIDTH
-HEIGHT MODE`` (see :func:`_writer_main`).
+HEIGHT MODE [COMPRESSION]`` (see :func:`_writer_main`).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ LINGER_S = 3.0
 
 def _writer_main(argv: list[str]) -> None:
     """A DV network output: a ``dv.io.NetworkWriter`` on 127.0.0.1:PORT declaring a
-    WIDTH x HEIGHT event stream, sending the events of EVENTS.npy (evslip's dtype) in packets of
+    WIDTH x HEIGHT event stream (COMPRESSION: a ``dv.CompressionType`` name), sending the events of EVENTS.npy (evslip's dtype) in packets of
     :data:`PACKET_EVENTS`, each once the previous one has left its queue (so nothing is
     dropped for a slow client). It prints ``ready`` and waits for a line on stdin before sending
     (the reader is connected then). MODE ``end``: sends all, then exits (the connection
@@ -53,11 +53,13 @@ def _writer_main(argv: list[str]) -> None:
     import dv_processing as dvp
 
     port, path, width, height, mode = int(argv[0]), argv[1], int(argv[2]), int(argv[3]), argv[4]
+    compression = argv[5] if len(argv) > 5 else "NONE"
     events = np.load(path)
     if mode == "frames":
         stream = dvp.io.Stream.FrameStream(0, "frames", "DAVIS_evslip_test", (width, height))
     else:
         stream = dvp.io.Stream.EventStream(0, "events", "DAVIS_evslip_test", (width, height))
+    stream.setCompression(getattr(dvp.CompressionType, compression))
     try:
         writer = dvp.io.NetworkWriter("127.0.0.1", port, stream)
     except RuntimeError:  # the port was taken since the test found it free
@@ -125,14 +127,14 @@ class Writer:
     happens, which closes its connection, so a reader waiting on it cannot hang the test."""
 
     def __init__(self, events: np.ndarray, tmp_path: Path, *, mode: str = "end",
-                 geometry: SensorGeometry = DAVIS240C) -> None:
+                 geometry: SensorGeometry = DAVIS240C, compression: str = "NONE") -> None:
         path = tmp_path / f"writer-{mode}.npy"
         np.save(path, events)
         for _attempt in range(5):  # another process may take the free port first
             self.port = free_port()
             self.proc = subprocess.Popen(
                 [sys.executable, "-u", __file__, str(self.port), str(path), str(geometry.width),
-                 str(geometry.height), mode],
+                 str(geometry.height), mode, compression],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=REPO)
             self.watchdog = threading.Timer(HANG_S, self.proc.kill)
             self.watchdog.daemon = True
@@ -246,6 +248,18 @@ def test_network_stream_of_a_real_recording_same_as_replay(shared_data, tmp_path
     reference.close()
     assert len(reference.episodes) >= 2
     _same_runs(live, tmp_path / "live.h5", reference, tmp_path / "ref.h5")
+
+
+@pytest.mark.parametrize("compression", ["LZ4", "ZSTD"])
+def test_compressed_streams_are_read(synthetic, tmp_path, writers, compression):
+    events = synthetic.events[:3000]
+    w = writers(events, tmp_path, compression=compression)
+    source = DvNetworkSource("127.0.0.1", w.port, stall_timeout_s=None)
+    w.go()
+    w.close_when(source, events.shape[0])
+    got = [p.events for p in source if p.events.size]
+    assert np.array_equal(np.concatenate(got), events)
+    source.close()
 
 
 def test_evslip_run_on_a_network_stream_same_as_on_the_file(synthetic, tmp_path, writers,
