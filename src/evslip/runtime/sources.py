@@ -516,6 +516,16 @@ class NeuromorphicDriversSource(QueueSource):
     timeout of ``poll_s`` so that the thread sees :meth:`close` even when the camera sends
     nothing. The stream ends when the device fails (unplugged): :attr:`end_reason` says so and
     the iterator raises the :class:`~evslip.errors.SourceError` after the events received.
+
+    Parameters
+    ----------
+    serial:
+        The device's serial number (``None``: the first usable device).
+    stall_timeout_s:
+        See :class:`QueueSource` (a camera that stops sending).
+    poll_s:
+        The driver's iterator timeout: how long :meth:`close` may wait for the reader thread
+        to notice it when no packet comes.
     """
 
     def __init__(self, serial: str | None = None, *, stall_timeout_s: float | None = 0.05,
