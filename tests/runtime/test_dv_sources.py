@@ -250,6 +250,27 @@ def test_network_stream_of_a_real_recording_same_as_replay(shared_data, tmp_path
     _same_runs(live, tmp_path / "live.h5", reference, tmp_path / "ref.h5")
 
 
+def test_the_ros_nodes_live_session_runs_on_a_network_stream(synthetic, tmp_path, writers):
+    # LiveSession is the transport-agnostic core of the ROS nodes: a DvNetworkSource is a
+    # QueueSource, so a node can run the loop on a DV stream and publish what it decides
+    from evslip.runtime.runner import LiveSession
+
+    w = writers(synthetic.events, tmp_path)
+    source = DvNetworkSource("127.0.0.1", w.port, stall_timeout_s=None)
+    told = []
+    session = LiveSession(Pipeline(SYN_TASK, geometry=source.geometry), source,
+                          on_step=lambda step: told.extend(step.commands)).start()
+    w.go()
+    w.close_when(source, synthetic.events.shape[0])
+    session._thread.join(HANG_S)  # the worker ends with the stream
+    summary = session.stop()
+    reference = run_replay(synthetic, SYN_TASK)
+    assert session.status == "complete" and summary["episodes"] == 1
+    assert session.pipeline.episodes == reference.episodes
+    assert commands_of(session.pipeline) == commands_of(reference)
+    assert [(c.t_us, c.force_pct) for c in told] == commands_of(reference)
+
+
 @pytest.mark.parametrize("compression", ["LZ4", "ZSTD"])
 def test_compressed_streams_are_read(synthetic, tmp_path, writers, compression):
     events = synthetic.events[:3000]
