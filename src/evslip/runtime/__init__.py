@@ -28,10 +28,8 @@ _EXPORTS = {
     ),
     "evslip.runtime.sources": (
         "Packet", "RealTimeClock", "ReplaySource", "SimulationSource", "QueueSource",
-        "RosTopicSource", "NeuromorphicDriversSource", "make_source",
-    ),
-    "evslip.runtime.dv_sources": (
-        "DvCameraSource", "DvNetworkSource",
+        "RosTopicSource", "NeuromorphicDriversSource", "DvCameraSource", "DvNetworkSource",
+        "make_source",
     ),
     "evslip.runtime.sinks": (
         "GripperSink", "NullSink", "CallbackSink", "SimulatedGripperSink", "Float64TopicSink",
