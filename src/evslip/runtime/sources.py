@@ -759,7 +759,11 @@ class DvNetworkSource(DvInputSource):
         try:
             reader = dv.io.NetworkReader(address, port)
         except Exception as exc:
-            raise SourceError(f"DV network stream {where}: {_dv.dv_message(exc)}") from exc
+            message = _dv.dv_message(exc)
+            if "End of file" in message:  # closed between the probe and this connection
+                message += (" (the writer closed the connection before its stream header: "
+                            "at its maximum number of clients?)")
+            raise SourceError(f"DV network stream {where}: {message}") from exc
         if not reader.isEventStreamAvailable():
             raise SourceError(f"DV network stream {where} carries no events (an output of "
                               "another kind: frames, IMU...?)")
