@@ -20,16 +20,28 @@ def _stage_of(module_parts: list[str]) -> str | None:
     return module_parts[1]
 
 
-def _imports(path: Path) -> list[tuple[str, int]]:
+def _imports(path: Path) -> list[tuple[str, int, bool]]:
+    """``(module, line, in_plot)``: every absolute import of ``path``, and whether it is
+    written inside a function named ``plot`` (see ``PLOT_EXCEPTION``)."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    in_plot: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name == "plot":
+            in_plot |= {id(n) for n in ast.walk(node)}
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for alias in node.names:
-                found.append((alias.name, node.lineno))
+                found.append((alias.name, node.lineno, id(node) in in_plot))
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.append((node.module, node.lineno))
+            found.append((node.module, node.lineno, id(node) in in_plot))
     return found
+
+
+#: The one sanctioned import to the right: a result's ``plot`` method draws it with
+#: ``evslip.viz`` (issue 19 item 4: results have the obvious methods), importing viz inside
+#: the method only, so that the stage itself never loads matplotlib. Nothing else may.
+PLOT_EXCEPTION = "viz"
 
 
 def _stage_files():
@@ -49,9 +61,9 @@ def test_every_stage_is_known():
 
 @pytest.mark.parametrize("stage,path", list(_stage_files()), ids=lambda v: str(v))
 def test_imports_flow_left(stage, path):
-    for module, line in _imports(path):
+    for module, line, in_plot in _imports(path):
         target = _stage_of(module.split("."))
-        if target is None or target == stage:
+        if target is None or target == stage or (in_plot and target == PLOT_EXCEPTION):
             continue
         assert RANK[target] < RANK[stage], (
             f"{path.relative_to(SRC)}:{line} imports evslip.{target}, "
@@ -182,6 +194,13 @@ def test_no_import_circle_inside_a_stage(stage):
     circles = _cycles(graph)
     assert not circles, f"import circles inside evslip.{stage}:\n" + "\n".join(
         " -> ".join(c) for c in circles)
+
+
+def test_only_a_plot_method_may_import_viz(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("class R:\n    def plot(self):\n        from evslip.viz.slip_figure import x\n"
+                 "    def save(self):\n        import evslip.viz.report\n")
+    assert _imports(f) == [("evslip.viz.slip_figure", 3, True), ("evslip.viz.report", 5, False)]
 
 
 def test_the_circle_finder_finds_circles():
