@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -137,10 +137,15 @@ class RunLogWriter:
             if isinstance(exc, (OSError, RuntimeError)):  # a full disk
                 raise ConfigError(f"the run log: {out.error(exc)}") from None
             raise
-        self._pending: dict[str, list[np.ndarray]] = {name: [] for name in TABLES}
+        # Rows wait in one preallocated block per table (copied in on append): a flush writes
+        # a slice. (Concatenating a list of small structured arrays took ~30 ms per flush at
+        # 2 kHz, on the loop's thread.)
+        self._buffer_rows = max(1, int(buffer_rows))
+        self._pending: dict[str, np.ndarray] = {
+            name: np.empty(self._buffer_rows, dtype=dtype) for name, dtype in TABLES.items()}
+        self._n_pending: dict[str, int] = dict.fromkeys(TABLES, 0)
         self._pending_rows = 0
         self._flush_every_s = float(flush_every_s)
-        self._buffer_rows = int(buffer_rows)
         self._last_flush = time.monotonic()
         self.closed = False
 
@@ -167,8 +172,17 @@ class RunLogWriter:
             rows = np.array([rows], dtype=dtype)
         if rows.size == 0:
             return
-        self._pending[table].append(rows.astype(dtype, copy=False))
-        self._pending_rows += rows.size
+        rows = rows.astype(dtype, copy=False)
+        n = self._n_pending[table]
+        if n + rows.size > self._buffer_rows:
+            self.flush()  # the block is full: written out first, in order
+            n = 0
+        if rows.size > self._buffer_rows:  # larger than a block: straight to the file
+            self._guarded(self._write, table, rows)
+        else:
+            self._pending[table][n:n + rows.size] = rows
+            self._n_pending[table] = n + rows.size
+            self._pending_rows += rows.size
         if (self._pending_rows >= self._buffer_rows
                 or time.monotonic() - self._last_flush >= self._flush_every_s):
             self.flush()
@@ -182,27 +196,32 @@ class RunLogWriter:
         finish it) and is a :class:`ConfigError`."""
         if self.closed:
             return
+        self._guarded(self._flush)
+
+    def _guarded(self, write: Callable[..., None], *args: Any) -> None:
         try:
-            self._flush()
+            write(*args)
         except BaseException as exc:
             if not _write_failed(exc):
                 raise
             self._drop()
             raise ConfigError(f"the run log: {output_error(self.path, exc)}") from None
 
+    def _write(self, name: str, rows: np.ndarray) -> None:
+        ds = self._file[name]
+        n = ds.shape[0]
+        ds.resize((n + rows.size,))
+        ds[n:] = rows
+        # written out now, while ``ds`` is held: a failed write (a full disk) raises here;
+        # in ``ds``'s deallocation it would be swallowed and leave HDF5 to crash later
+        ds.flush()
+
     def _flush(self) -> None:
-        for name, parts in self._pending.items():
-            if not parts:
-                continue
-            rows = np.concatenate(parts) if len(parts) > 1 else parts[0]
-            ds = self._file[name]
-            n = ds.shape[0]
-            ds.resize((n + rows.size,))
-            ds[n:] = rows
-            # written out now, while ``ds`` is held: a failed write (a full disk) raises here;
-            # in ``ds``'s deallocation it would be swallowed and leave HDF5 to crash later
-            ds.flush()
-            parts.clear()
+        for name, block in self._pending.items():
+            n = self._n_pending[name]
+            if n:
+                self._write(name, block[:n])
+                self._n_pending[name] = 0
         self._pending_rows = 0
         self._file.flush()
         self._last_flush = time.monotonic()
