@@ -25,7 +25,13 @@ Then one real-time replay (``speed=1``) gives the window-end -> result latency, 
 misses (> 500 us). Same machine; the machine's load average is printed because other
 processes share the two cores.
 
-Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N]``
+``--view`` measures the live Rerun view instead (issue 18, docs/benchmarks/view.md): the same
+replays with and without :func:`evslip.viz.rerun_view.watch` (the view saving to a temporary
+.rrd, its logging in its own thread), runs alternated, the loop's wall time per window measured
+around the call the runner makes (the view's hooks included), then a real-time replay's
+window-end -> result latency with and without it. Target: p99 within 5 %.
+
+Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N] [--view]``
 """
 
 from __future__ import annotations
@@ -136,10 +142,20 @@ class TimedFeatures:
         return out
 
 
-def per_window(ea: EventArray, task: TaskScript, threads: int = 1) -> dict[str, np.ndarray]:
+def _viewed(pipeline: Pipeline, ea: EventArray, tmp: str):
+    """``pipeline`` watched by a live Rerun view saving to a file in ``tmp``."""
+    from evslip.viz import rerun_view as rv
+
+    rec = rv.open_recording(save=os.path.join(tmp, f"view{time.monotonic_ns()}.rrd"))
+    view = rv.RerunView(rec, ea.geometry, window_us=pipeline.task.window_us)
+    return rv.watch(pipeline, view), rec
+
+
+def per_window(ea: EventArray, task: TaskScript, threads: int = 1,
+               view_dir: str | None = None) -> dict[str, np.ndarray]:
     """Wall time, CPU time (thread_time_ns: not counting the time the thread was descheduled)
     and the overhead (wall minus the feature detector) of every monitored window, one window
-    per feed call."""
+    per feed call (``view_dir``: with the live view, saving there)."""
     features = None
     if task.approach != "baseline":
         from evslip.features import make_detector
@@ -147,6 +163,9 @@ def per_window(ea: EventArray, task: TaskScript, threads: int = 1) -> dict[str, 
         features = TimedFeatures(make_detector(task.detector, preset=task.preset,
                                                geometry=ea.geometry, threads=threads))
     pipeline = Pipeline(task, geometry=ea.geometry, feature_detector=features)
+    target, rec = pipeline, None
+    if view_dir is not None:
+        target, rec = _viewed(pipeline, ea, view_dir)
     pipeline.warmup()
     packets = list(ReplaySource(ea, window_us=task.window_us))
     wall = np.empty(len(packets))
@@ -157,15 +176,20 @@ def per_window(ea: EventArray, task: TaskScript, threads: int = 1) -> dict[str, 
     for i, pk in enumerate(packets):
         c0 = tt()
         w0 = pc()
-        pipeline.feed(pk.events, until_us=pk.until_us)
+        target.feed(pk.events, until_us=pk.until_us)
         w1 = pc()
         cpu[i] = tt() - c0
         wall[i] = w1 - w0
         if features is not None and features.ns:
             feat[i] = features.ns.pop()
             features.ns.clear()
-    pipeline.finish()
-    pipeline.close()
+    target.finish()
+    target.close()
+    if rec is not None:
+        rec.disconnect()
+        dropped = sum(target.view_report["dropped"].values())
+        if dropped:
+            print(f"  (the view dropped {dropped} item(s): {target.view_report['dropped']})")
     gc.unfreeze()
     skip = int(task.sampling_us // task.window_us)
     wall, cpu, feat = wall[skip:] / 1e3, cpu[skip:] / 1e3, feat[skip:] / 1e3
@@ -179,11 +203,75 @@ def offline_per_window(ea: EventArray, task: TaskScript) -> float:
     return (time.perf_counter() - start) / len(res.windows) * 1e6
 
 
+def view_pair(args) -> None:
+    """The loop with and without the live view (issue 18): see the module docstring."""
+    import tempfile
+
+    streams = [("synthetic slip 200k ev/s", slipping_marker(200_000, slip_s=0.5 if args.quick
+                                                            else 1.0), 200_000)]
+    real = SHARED / "davis240c" / "shapes_rotation" / "events.txt"
+    if real.exists() and not args.quick:
+        from evslip.io import read_events
+
+        streams.append(("real shapes_rotation (DAVIS 240C)", read_events(real), 10_000))
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
+          f"(2 cores shared); {args.repeat} runs each, alternated, the minimum of each figure")
+    header = (f"{'stream':<34}{'approach':<16}{'view':<6}{'wall50':>8}{'wall99':>8}{'cpu50':>8}"
+              f"{'cpu99':>8}{'d wall99':>9}{'d cpu99':>9}")
+    print(header)
+    print("-" * len(header))
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, ea, sampling_us in streams:
+            for approach in ("feature", "baseline"):
+                task = TaskScript(approach=approach, sampling_us=sampling_us, grasp_us=0,
+                                  min_force_pct=5.0)
+                runs: dict[bool, list] = {False: [], True: []}
+                for _ in range(args.repeat):
+                    for with_view in (False, True):
+                        runs[with_view].append(per_window(ea, task, 1, tmp if with_view
+                                                          else None))
+                figs = {v: {f"{k}{q}": min(float(np.percentile(r[k], q)) for r in rs)
+                            for k in ("wall", "cpu") for q in (50, 99)}
+                        for v, rs in runs.items()}
+                base = figs[False]
+                label = approach if approach == "baseline" else f"{approach}/harris"
+                for v in (False, True):
+                    f = figs[v]
+                    d = ((f"{(f['wall99'] / base['wall99'] - 1) * 100:>+8.1f}%"
+                          f"{(f['cpu99'] / base['cpu99'] - 1) * 100:>+8.1f}%") if v else "")
+                    print(f"{name:<34}{label:<16}{'on' if v else 'off':<6}{f['wall50']:>8.1f}"
+                          f"{f['wall99']:>8.1f}{f['cpu50']:>8.1f}{f['cpu99']:>8.1f}{d}")
+        # Real-time replay: the latency from each window's end to its result.
+        name, ea, _ = streams[0]
+        task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
+        for _ in range(args.repeat):
+            for with_view in (False, True):
+                pipeline = Pipeline(task, geometry=ea.geometry)
+                target, rec = pipeline, None
+                if with_view:
+                    target, rec = _viewed(pipeline, ea, tmp)
+                report = run(ReplaySource(ea, speed=1.0, window_us=500), target)
+                if rec is not None:
+                    rec.disconnect()
+                s = pipeline.latency.summary()
+                extra = (f"; view dropped {sum(target.view_report['dropped'].values())}"
+                         if with_view else "")
+                print(f"real-time replay ({name}, feature/harris, speed 1, view "
+                      f"{'on' if with_view else 'off'}, {report.wall_s:.2f} s): "
+                      f"{s.describe()}{extra}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer streams (a smoke run)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per row (the minimum is kept)")
+    ap.add_argument("--view", action="store_true",
+                    help="with / without the live Rerun view (docs/benchmarks/view.md)")
     args = ap.parse_args()
+    if args.view:
+        view_pair(args)
+        return
     rates = [100_000, 200_000, 300_000, 400_000, 500_000] if not args.quick else [200_000]
     streams = [(f"synthetic slip {r // 1000}k ev/s", slipping_marker(r, slip_s=0.5 if args.quick
                                                                      else 1.0), 200_000)

@@ -28,13 +28,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import queue
 import shutil
 import socket
 import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,36 +102,52 @@ def _rr():
 
 
 # -- the layout ----------------------------------------------------------------------------------
-def blueprint(*, truth: bool = False, ft: bool = True, latency: bool = True) -> Any:
+def blueprint(*, truth: bool = False, ft: bool = True, latency: bool = True,
+              window_s: tuple[float, float] | None = (2.0, 1.0)) -> Any:
     """The panels, set from code so the story reads on first open.
 
-    Left: the event image (with the marker) above the stage / slip lanes. Right: the three
-    counts against their thresholds, one panel each (so each keeps its own scale), then the grip
-    force (and the truth's displacement), the F/T and the latency in tabs. The time panel shows
+    Left: the event image (with the marker) above the stage / slip lanes (the whole run, so
+    the episodes show at a glance). Right: the three counts against their thresholds, one panel
+    each (each keeps its own scale), then the grip force (with the truth's actual force and
+    slip displacement) and, in tabs, the F/T and the loop latency. The time series show
+    ``window_s`` = (before, after) seconds around the time cursor (the newest data while the
+    loop runs; ``None``: the whole run), wide enough for a slip episode and the grip's answer,
+    narrow enough to resolve 0.5 ms windows. The time panel is collapsed to its scrub bar, on
     the ``time`` timeline (event seconds)."""
     _rr()
     import rerun.blueprint as rrb
 
-    counts = [rrb.TimeSeriesView(origin=f"counts/{c}", name=f"{c} count vs thresholds",
-                                 plot_legend=rrb.PlotLegend(corner="LeftTop"))
+    ranges = None
+    if window_s is not None:
+        before, after = window_s
+        ranges = rrb.VisibleTimeRange("time",
+                                      start=rrb.TimeRangeBoundary.cursor_relative(seconds=-before),
+                                      end=rrb.TimeRangeBoundary.cursor_relative(seconds=after))
+    legend = rrb.PlotLegend(corner="LeftTop")
+    counts = [rrb.TimeSeriesView(origin=f"counts/{c}", name=f"{c} events per window vs "
+                                 "thresholds", plot_legend=legend, time_ranges=ranges)
               for c in CHANNELS]
     force_contents = ["/force/**"] + (["/truth/**"] if truth else [])
     lower = [rrb.TimeSeriesView(contents=force_contents, name="grip force (%)"
-                                + (" and true slip (mm)" if truth else ""),
-                                plot_legend=rrb.PlotLegend(corner="LeftTop"))]
+                                + (", true slip (mm)" if truth else ""),
+                                plot_legend=legend, time_ranges=ranges)]
     if ft:
-        lower.append(rrb.TimeSeriesView(origin="ft", name="F/T force (N)"))
+        lower.append(rrb.TimeSeriesView(origin="ft", name="F/T force (N)", plot_legend=legend,
+                                        time_ranges=ranges))
     if latency:
-        lower.append(rrb.TimeSeriesView(origin="latency", name="loop latency (us)"))
+        lower.append(rrb.TimeSeriesView(origin="latency", name="loop latency (us)",
+                                        plot_legend=legend, time_ranges=ranges))
     right = rrb.Vertical(*counts, rrb.Tabs(*lower, name="force / F/T / latency"),
-                         row_shares=[1, 1, 1, 1.3])
+                         row_shares=[1, 1, 1, 1.4])
     left = rrb.Vertical(
-        rrb.Spatial2DView(origin="events", name="events (corner / edge / flat, ON / OFF)",
+        rrb.Spatial2DView(origin="events", name="events: corner red, edge yellow, flat blue "
+                          "(bright ON, dark OFF)",
                           background=EVENT_CLASSES[0][2]),
-        rrb.StateTimelineView(origin="state", name="stage and slip"),
-        row_shares=[3, 1])
-    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[1, 1.2]),
-                         rrb.TimePanel(timeline="time"), collapse_panels=True)
+        rrb.StateTimelineView(origin="state", name="stage and slip (whole run)"),
+        row_shares=[2.6, 1])
+    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[1, 1.25]),
+                         rrb.TimePanel(timeline="time", state="collapsed"),
+                         collapse_panels=True)
 
 
 # -- where the data goes ---------------------------------------------------------------------------
@@ -366,6 +382,8 @@ class _Logger:
         self._truth_pose: np.ndarray | None = None  # (t, x_mm, y_mm, theta) of the last rows
         self._xy0: tuple[float, float] | None = None
         self._t_latest = 0
+        #: Called between Rerun calls (the threaded view yields the interpreter there).
+        self.pause = _no_pause
         self._static()
 
     # static: colours and names
@@ -427,6 +445,7 @@ class _Logger:
         if window is not None:
             indexes.append(rr.TimeColumn("window", sequence=window))
         self.rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
+        self.pause()
 
     def _state(self, entity: str, t_us: Iterable[int], states: Iterable[str]) -> None:
         rr = self.rr
@@ -446,14 +465,33 @@ class _Logger:
         self._t_latest = max(self._t_latest, int(t[-1]))
 
     def _images(self, frames: list[tuple[int, np.ndarray]]) -> None:
+        """The event images (and the marker's outlines) of ``frames``, each kind in one
+        ``send_columns`` call (one ``log`` per image costs ~0.45 ms of Python)."""
+        if not frames:
+            return
         rr, rec = self.rr, self.rec
-        for end_us, image in frames:
-            rec.set_time("time", duration=(end_us - self.origin_us) * 1e-6)
-            rec.log("events", rr.SegmentationImage(image, opacity=1.0))
-            outline = self._marker_at(end_us)
-            if outline is not None:
-                rec.log("events/marker", rr.LineStrips2D([outline], colors=[(255, 255, 255)],
-                                                         radii=[0.6], labels=["marker (truth)"]))
+        ends = np.array([t for t, _ in frames], dtype=np.int64)
+        h, w = frames[0][1].shape
+        fmt = rr.components.ImageFormat(width=w, height=h, channel_datatype="U8")
+        rec.send_columns(
+            "events", indexes=[rr.TimeColumn("time", duration=self._seconds(ends))],
+            columns=rr.SegmentationImage.columns(buffer=[img.reshape(-1) for _, img in frames],
+                                                 format=[fmt] * len(frames),
+                                                 opacity=np.ones(len(frames), np.float32)))
+        self.pause()
+        outlines = [(t, self._marker_at(int(t))) for t in ends]
+        outlines = [(t, o) for t, o in outlines if o is not None]
+        if outlines:
+            n = len(outlines)
+            rec.send_columns(
+                "events/marker",
+                indexes=[rr.TimeColumn("time", duration=self._seconds(
+                    np.array([t for t, _ in outlines], dtype=np.int64)))],
+                columns=rr.LineStrips2D.columns(strips=[o for _, o in outlines],
+                                                colors=[(255, 255, 255)] * n,
+                                                radii=np.full(n, 0.6, np.float32),
+                                                labels=["marker (truth)"] * n))
+            self.pause()
 
     def _marker_at(self, t_us: int) -> np.ndarray | None:
         pose = self._truth_pose
@@ -589,19 +627,20 @@ class RerunView:
         event time, smooth to scrub through, and enough events per image at slip rates to show
         the marker's outline; 0.5 ms windows would give 2000 sparse images per second).
     queue_size:
-        Items (event chunks, step results, F/T packets) the queue holds before it drops
-        (default 4096: about 1 s of 0.5 ms windows with their event chunks, two items each, so a
-        logger that stalls for less than a second loses nothing).
+        Items (event chunks, step results, F/T and truth packets) the queue holds before it
+        drops (default 8192: 1 s of 0.5 ms windows with four items each, four times what one
+        flush period brings, so a view that stalls for up to a second loses nothing).
     flush_s:
-        Wall time between batched sends of the per-window series (default 0.1 s: ten updates
-        per second in the viewer, few Rerun calls per second).
+        Wall time between batched sends (default 0.25 s: four updates per second in the
+        viewer; each send is one Rerun call per entity, ~0.3 ms of fixed cost, so batching
+        keeps the view's thread at a few % of a core).
     threaded:
         ``False`` handles every item at once on the caller's thread (nothing dropped; for
         offline logging and tests).
     """
 
     def __init__(self, recording: Any, geometry: SensorGeometry, *, window_us: int,
-                 span_ms: float = 20.0, queue_size: int = 4096, flush_s: float = 0.1,
+                 span_ms: float = 20.0, queue_size: int = 8192, flush_s: float = 0.25,
                  threaded: bool = True, origin_us: int | None = None, gripper: Any = None,
                  camera: Any = None, marker_size_mm: float | None = None,
                  start: bool = True) -> None:
@@ -615,7 +654,13 @@ class RerunView:
                               gripper=gripper, camera=camera, marker_size_mm=marker_size_mm)
         self.threaded = bool(threaded)
         self.flush_s = float(flush_s)
-        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
+        # A deque, bounded by a length check: append and popleft are atomic in CPython, and a
+        # loop-thread append costs ~0.15 us (queue.Queue's put_nowait, with its lock and
+        # condition: ~1.8 us). The view's thread polls it every flush_s, so no wake-up is needed.
+        self._queue: deque = deque()
+        self.queue_size = queue_size
+        if self.threaded:
+            self.logger.pause = _yield
         #: Items dropped because the queue was full, by kind (``events``, ``windows``, ``ft``,
         #: ``truth``): the view lost them, the loop did not wait.
         self.dropped: dict[str, int] = {"events": 0, "windows": 0, "ft": 0, "truth": 0}
@@ -641,16 +686,18 @@ class RerunView:
     def _put(self, kind: str, item: tuple) -> None:
         if not self.threaded:
             self._handle(item)
-            return
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
+        elif len(self._queue) < self.queue_size:
+            if self.error is None:  # (a view that failed takes nothing more)
+                self._queue.append(item)
+        else:
             self.dropped[kind] += 1
 
     def tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:
         """The pipeline's ``event_tap``: copies the chunk (its arrays live only during the
-        call) and queues it."""
-        self._put("events", ("events", events.copy(), None if labels is None else labels.copy()))
+        call) and queues it. The copy is ``tobytes`` (0.1 us for 100 events; ``ndarray.copy``
+        of the 13-byte unaligned event record takes ~4 us)."""
+        self._put("events", ("events", events.tobytes(),
+                             None if labels is None else labels.tobytes()))
 
     def step(self, result: Any) -> None:
         """A :class:`~evslip.runtime.pipeline.StepResult`: queued as it is (see the module
@@ -660,11 +707,11 @@ class RerunView:
 
     def wrench(self, rows: np.ndarray | None) -> None:
         if rows is not None and len(rows):
-            self._put("ft", ("ft", np.array(rows, copy=True)))
+            self._put("ft", ("ft", (rows.tobytes(), rows.dtype)))
 
     def truth(self, rows: np.ndarray | None) -> None:
         if rows is not None and len(rows):
-            self._put("truth", ("truth", np.array(rows, copy=True)))
+            self._put("truth", ("truth", (rows.tobytes(), rows.dtype)))
 
     # -- the view's thread ---------------------------------------------------------------------
     def _handle(self, item: tuple) -> None:
@@ -679,7 +726,7 @@ class RerunView:
         batch, lg = self._batch, self.logger
         self._batch = {k: [] for k in batch}
         if batch["truth"]:  # first: the marker's pose for the images
-            lg.truth(_concat([r for (r,) in batch["truth"]]))
+            lg.truth(_from_bytes(batch["truth"]))
         steps = [s for (s,) in batch["step"]]
         for step in steps:
             if step.thresholds:
@@ -687,10 +734,13 @@ class RerunView:
                 t = int(ends[-1]) if ends else None
                 lg.thresholds_from(_threshold_rows(step.thresholds, t, step))
         if batch["events"]:
-            evs = [e for e, _ in batch["events"]]
+            from evslip.core import EVENT_DTYPE
+
+            evs = np.frombuffer(b"".join(e for e, _ in batch["events"]), dtype=EVENT_DTYPE)
             labs = [lab for _, lab in batch["events"]]
-            lab = None if any(x is None for x in labs) else _concat(labs)
-            lg.events(_concat(evs), lab)
+            lab = (None if any(x is None for x in labs) else
+                   np.frombuffer(b"".join(labs), dtype=np.int8))
+            lg.events(evs, lab)
         if steps:
             rows = _window_rows(steps)
             if rows.size:
@@ -700,42 +750,41 @@ class RerunView:
                 lg.commands(np.array([c.t_us for c in sent], dtype=np.int64),
                             np.array([c.force_pct for c in sent]))
         if batch["ft"]:
-            lg.wrench(_concat([r for (r,) in batch["ft"]]))
+            lg.wrench(_from_bytes(batch["ft"]))
 
     def _work(self) -> None:
         try:
             stop = False
             while not stop:
                 time.sleep(self.flush_s)  # (sleeping: the interpreter is the loop's)
-                while True:
-                    try:
-                        item = self._queue.get_nowait()
-                    except queue.Empty:
-                        break
-                    if item is _STOP:
-                        stop = True
-                        break
-                    self._batch[item[0]].append(item[1:])
+                stop = self._take()
                 self._flush()
                 self.logger.dropped(self.n_dropped)
         except BaseException as exc:  # the view dies, the loop goes on (reported at close)
             self.error = exc
-            while True:  # keep draining so the loop's put_nowait never meets a full queue
-                if self._queue.get() is _STOP:
-                    break
+            self._queue.clear()
+
+    def _take(self) -> bool:
+        """Move what is queued into the batch; whether the stop mark was among it."""
+        q, batch = self._queue, self._batch
+        for _ in range(len(q)):
+            item = q.popleft()
+            if item is _STOP:
+                return True
+            batch[item[0]].append(item[1:])
+        return False
 
     def close(self, *, timeout_s: float = 30.0) -> dict[str, Any]:
         """Send what is queued, flush the recording; returns ``{"dropped": {...}, "error"}``."""
         if not self.closed:
             self.closed = True
             if self.threaded and self._started:
-                self._queue.put(_STOP)
+                self._queue.append(_STOP)
                 self._thread.join(timeout_s)
             elif self.threaded:  # never started: handle what is queued here
-                while not self._queue.empty():
-                    item = self._queue.get_nowait()
-                    self._batch[item[0]].append(item[1:])
+                self._take()
             if self.error is None:
+                self.logger.pause = _no_pause
                 self._flush()
                 self.logger.finish()
                 self.logger.dropped(self.n_dropped)
@@ -756,6 +805,20 @@ class RerunView:
             return step
 
         simulation.advance_to = advance_to
+
+
+def _yield() -> None:
+    """Let the loop's thread have the interpreter if it waits for it (between the view's
+    Rerun calls): otherwise it could wait up to the switch interval, 5 ms."""
+    time.sleep(0)
+
+
+def _no_pause() -> None:
+    pass
+
+
+def _from_bytes(items: list[tuple[tuple[bytes, np.dtype]]]) -> np.ndarray:
+    return np.frombuffer(b"".join(b for ((b, _),) in items), dtype=items[0][0][1])
 
 
 def _concat(arrays: list[np.ndarray]) -> np.ndarray:
@@ -874,7 +937,7 @@ def watch(pipeline: Any, view: RerunView) -> ViewedPipeline:
 
 
 def view_run(pipeline: Any, source: Any, recording: Any, *, span_ms: float = 20.0,
-             queue_size: int = 4096) -> ViewedPipeline:
+             queue_size: int = 8192) -> ViewedPipeline:
     """The live view of ``pipeline`` run on ``source`` (``evslip run --view``): a threaded
     :class:`RerunView` on ``recording``, with the simulator's truth when the source is the
     simulator (its camera for the marker, its gripper for the actual force). Returns the
@@ -1068,6 +1131,29 @@ def log_sim_folder(recording: Any, folder: SimFolder, result: Any, *,
     logger.wrench(folder.wrench)
     logger.finish()
     recording.flush()
+
+
+def screenshot(rrd: str | os.PathLike[str], png: str | os.PathLike[str], *, time_s: float,
+               size: tuple[int, int] = (1600, 900), load_s: float = 15.0) -> None:
+    """A PNG of ``rrd`` in the native viewer, headless (no display; a Vulkan driver is needed,
+    e.g. Mesa's lavapipe: ``apt-get install mesa-vulkan-drivers``), with the time cursor at
+    ``time_s`` (seconds on the ``time`` timeline), paused. ``load_s``: time given to the
+    viewer to load the file (a software rasterizer is slow). Used for docs/view_lift_slip.png;
+    not by the tests."""
+    rr = _rr()
+    bin_dir = os.path.dirname(sys.executable)  # (the venv's rerun, also when not on PATH)
+    exe = shutil.which("rerun", path=bin_dir) or shutil.which("rerun")
+    viewer = rr.Viewer.spawn(headless=True, port=free_port(), hide_welcome_screen=True,
+                             executable_path=exe,
+                             extra_args=["--window-size", f"{size[0]}x{size[1]}"])
+    try:
+        viewer.open(os.fspath(rrd))
+        time.sleep(load_s)
+        viewer.set_time(timeline="time", duration=float(time_s), play_state="paused")
+        time.sleep(min(5.0, load_s))
+        viewer.save_screenshot(os.fspath(png))
+    finally:
+        viewer.quit()
 
 
 # -- reading a view back (tests, checks) ---------------------------------------------------------
