@@ -57,12 +57,11 @@ def live_lift_slip(tmp_path_factory):
                        width=source.geometry.width, height=source.geometry.height,
                        window_us=task.window_us)
     pipeline = Pipeline(task, geometry=source.geometry, sink=SimulatedGripperSink(sim), log=log)
-    rec = rv.open_recording(save=out / "live.rrd", truth=True)
-    # a queue that holds the whole run: the comparison below needs every item (a real run
-    # keeps the default and may drop, counted)
-    watched = rv.view_run(pipeline, source, rec, queue_size=1 << 16)
+    # the view process (as evslip run --view-save); a queue that holds the whole run: the
+    # comparison below needs every item (a real run keeps the default and may drop, counted)
+    destination = rv.Destination(save=str(out / "live.rrd"), truth=True)
+    watched = rv.view_run(pipeline, source, destination, queue_size=1 << 16)
     report = run(source, watched)
-    rec.disconnect()
     assert report.status == "complete"
     return out, watched, pipeline
 

@@ -143,8 +143,13 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
         from evslip.cli.cmd_view import open_view, web_url_message
         from evslip.viz.rerun_view import view_run
 
-        recording, viewer = open_view(view_save, view_web, truth=is_sim, name=source)
-        pipeline = view_run(pipeline, src, recording, span_ms=view_span_ms)
+        destination, viewer = open_view(view_save, view_web, truth=is_sim, name=source)
+        try:
+            pipeline = view_run(pipeline, src, destination, span_ms=view_span_ms)
+        except BaseException:
+            if viewer is not None:
+                viewer.stop()
+            raise
         if viewer is not None:
             click.echo(web_url_message(viewer), err=True)
     pipeline.warmup()

@@ -23,22 +23,17 @@ def web_url_message(viewer) -> str:
 
 
 def open_view(save: str | None, web: bool, *, truth: bool, name: str):
-    """The recording stream and the web viewer (or ``None``) asked for by the flags; without
-    --save and --web, the native viewer."""
+    """The view's :class:`~evslip.viz.rerun_view.Destination` and the web viewer (or
+    ``None``) asked for by the flags; without --save and --web, the native viewer."""
     from evslip.viz import rerun_view as rv
 
     viewer = None
     if web:
         viewer = rv.WebViewer()
         viewer.wait_ready()
-    try:
-        rec = rv.open_recording(save=save, web=viewer, spawn=not (save or web), truth=truth,
-                                name=name)
-    except BaseException:
-        if viewer is not None:
-            viewer.stop()
-        raise
-    return rec, viewer
+    destination = rv.Destination(save=save, web_url=None if viewer is None else viewer.grpc_url,
+                                 spawn=not (save or web), name=name, truth=truth)
+    return destination, viewer
 
 
 def serve_until_ctrl_c(viewer) -> None:
@@ -94,8 +89,9 @@ def view(path, save_path, web, span_ms, approach, detector, preset, window_us, s
     if not truth and os.path.isdir(path):
         raise ConfigError(f"{path} is a folder but not an 'evslip simulate' output (events.h5 "
                           "and truth.npz expected)")
-    rec, viewer = open_view(save_path, web, truth=truth, name=str(path))
+    destination, viewer = open_view(save_path, web, truth=truth, name=str(path))
     try:
+        rec = destination.open()
         summary = rv.view_path(path, rec, settings=settings, span_ms=span_ms,
                                reader_options=options)
     except BaseException:

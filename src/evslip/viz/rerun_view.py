@@ -230,11 +230,12 @@ def _has_display() -> bool:
     return True
 
 
-def open_recording(*, save: str | os.PathLike[str] | None = None, web: WebViewer | None = None,
+def open_recording(*, save: str | os.PathLike[str] | None = None,
+                   web: WebViewer | str | None = None,
                    spawn: bool = False, name: str = "evslip", truth: bool = False,
                    ft: bool = True, latency: bool = True) -> Any:
-    """A Rerun recording stream that writes to ``save`` (an .rrd file), a :class:`WebViewer`,
-    and / or a native viewer it spawns (``spawn``: needs a display), with the blueprint.
+    """A Rerun recording stream that writes to ``save`` (an .rrd file), a :class:`WebViewer`
+    (or its gRPC URL), and / or a native viewer it spawns (``spawn``: needs a display), with the blueprint.
 
     At least one destination is needed (:class:`ConfigError`)."""
     rr = _rr()
@@ -251,7 +252,7 @@ def open_recording(*, save: str | os.PathLike[str] | None = None, web: WebViewer
     if save is not None:
         sinks.append(rr.FileSink(os.fspath(save)))
     if web is not None:
-        sinks.append(rr.GrpcSink(web.grpc_url))
+        sinks.append(rr.GrpcSink(web if isinstance(web, str) else web.grpc_url))
     if spawn:
         port = free_port()  # (its own port: another viewer may hold Rerun's default 9876)
         rr.spawn(port=port, connect=False, hide_welcome_screen=True)
@@ -611,13 +612,86 @@ class _Logger:
 _STOP = object()
 
 
+@dataclass(frozen=True)
+class Destination:
+    """Where a view goes, as plain values (a view process opens it, :func:`open_recording`):
+    an .rrd file, a :class:`WebViewer`'s gRPC URL, and / or a spawned native viewer."""
+
+    save: str | None = None
+    web_url: str | None = None
+    spawn: bool = False
+    name: str = "evslip"
+    truth: bool = False
+
+    def open(self) -> Any:
+        return open_recording(save=self.save, web=self.web_url, spawn=self.spawn,
+                              name=self.name, truth=self.truth)
+
+
+def _apply(payload: Mapping[str, Any], lg: _Logger) -> None:
+    """One batch (:meth:`RerunView._payload`) into the logger, in the order the images need:
+    the truth (the marker's pose) before the events."""
+    if payload.get("truth") is not None:
+        lg.truth(payload["truth"])
+    if payload.get("thresholds"):
+        lg.thresholds_from(payload["thresholds"])
+    if payload.get("events") is not None:
+        lg.events(*payload["events"])
+    if payload.get("rows") is not None:
+        lg.windows(payload["rows"])
+    if payload.get("commands") is not None:
+        lg.commands(*payload["commands"])
+    if payload.get("ft") is not None:
+        lg.wrench(payload["ft"])
+    if payload.get("finish"):
+        lg.finish()
+    if "dropped" in payload:
+        lg.dropped(payload["dropped"])
+
+
+def _view_process(conn: Any, destination: Destination, logger_kwargs: dict) -> None:
+    """The view process: opens the destination, then applies every batch it is sent until an
+    empty message; answers ``("ready", None)`` once open and ``("done", error or None)`` at the
+    end. After an error it keeps reading (and discards) so the sender never blocks on a full
+    pipe."""
+    error = None
+    rec = None
+    try:
+        rec = destination.open()
+        lg = _Logger(rec, **logger_kwargs)
+    except BaseException as exc:
+        error = repr(exc)
+    conn.send(("ready", error))
+    import pickle
+
+    while True:
+        data = conn.recv_bytes()
+        if not data:
+            break
+        if error is None:
+            try:
+                _apply(pickle.loads(data), lg)
+            except BaseException as exc:
+                error = repr(exc)
+    if rec is not None:
+        try:
+            rec.flush()
+            rec.disconnect()
+        except BaseException as exc:
+            error = error or repr(exc)
+    conn.send(("done", error))
+
+
 class RerunView:
-    """The live view of a pipeline: loop-thread hooks that never wait, Rerun in a thread.
+    """The live view of a pipeline: loop-thread hooks that never wait; Rerun elsewhere.
 
     Parameters
     ----------
-    recording:
-        A Rerun recording stream (:func:`open_recording`).
+    target:
+        A :class:`Destination`: the Rerun calls then run in a view process of their own (the
+        default for a live run: the loop's interpreter never waits for them), fed by a sender
+        thread that only batches and pickles. Or a Rerun recording stream
+        (:func:`open_recording`): the calls run in a thread of this process.
     geometry:
         Sensor size (the event image).
     window_us:
@@ -633,13 +707,13 @@ class RerunView:
     flush_s:
         Wall time between batched sends (default 0.25 s: four updates per second in the
         viewer; each send is one Rerun call per entity, ~0.3 ms of fixed cost, so batching
-        keeps the view's thread at a few % of a core).
+        keeps the view at a few % of a core).
     threaded:
         ``False`` handles every item at once on the caller's thread (nothing dropped; for
         offline logging and tests).
     """
 
-    def __init__(self, recording: Any, geometry: SensorGeometry, *, window_us: int,
+    def __init__(self, target: Any, geometry: SensorGeometry, *, window_us: int,
                  span_ms: float = 20.0, queue_size: int = 8192, flush_s: float = 0.25,
                  threaded: bool = True, origin_us: int | None = None, gripper: Any = None,
                  camera: Any = None, marker_size_mm: float | None = None,
@@ -648,23 +722,31 @@ class RerunView:
             raise ConfigError(f"the view's span must be a positive number of ms, got {span_ms!r}")
         if not isinstance(queue_size, int) or queue_size < 1:
             raise ConfigError(f"queue_size must be a positive integer, got {queue_size!r}")
-        self.recording = recording
-        self.logger = _Logger(recording, geometry, window_us=window_us,
-                              span_us=max(1, round(span_ms * 1000)), origin_us=origin_us,
-                              gripper=gripper, camera=camera, marker_size_mm=marker_size_mm)
         self.threaded = bool(threaded)
         self.flush_s = float(flush_s)
+        self._logger_kwargs = dict(geometry=geometry, window_us=window_us,
+                                   span_us=max(1, round(span_ms * 1000)), origin_us=origin_us,
+                                   gripper=gripper, camera=camera, marker_size_mm=marker_size_mm)
+        self.destination = target if isinstance(target, Destination) else None
+        self.in_process = self.destination is not None and self.threaded
+        self.recording = None
+        self.logger: _Logger | None = None
+        if not self.in_process:
+            self.recording = (target.open() if isinstance(target, Destination) else target)
+            self.logger = _Logger(self.recording, **self._logger_kwargs)
+            if self.threaded:
+                self.logger.pause = _yield
+        self._process: Any = None
+        self._conn: Any = None
         # A deque, bounded by a length check: append and popleft are atomic in CPython, and a
         # loop-thread append costs ~0.15 us (queue.Queue's put_nowait, with its lock and
-        # condition: ~1.8 us). The view's thread polls it every flush_s, so no wake-up is needed.
+        # condition: ~1.8 us). The sender polls it every flush_s, so no wake-up is needed.
         self._queue: deque = deque()
         self.queue_size = queue_size
-        if self.threaded:
-            self.logger.pause = _yield
         #: Items dropped because the queue was full, by kind (``events``, ``windows``, ``ft``,
         #: ``truth``): the view lost them, the loop did not wait.
         self.dropped: dict[str, int] = {"events": 0, "windows": 0, "ft": 0, "truth": 0}
-        self.error: BaseException | None = None
+        self.error: BaseException | str | None = None
         self.closed = False
         self._batch: dict[str, list] = {"events": [], "step": [], "ft": [], "truth": []}
         self._thread = threading.Thread(target=self._work, name="evslip-view", daemon=True)
@@ -672,9 +754,28 @@ class RerunView:
         if self.threaded and start:
             self.start()
 
-    def start(self) -> RerunView:
+    def start(self, *, timeout_s: float = 60.0) -> RerunView:
+        """Start the sender thread (and the view process, waiting until it has opened its
+        destination, so the first windows are not dropped while it imports Rerun)."""
         if self.threaded and not self._started:
             self._started = True
+            if self.in_process:
+                import multiprocessing
+
+                ctx = multiprocessing.get_context("spawn")  # (no fork of a threaded process)
+                self._conn, child = ctx.Pipe()
+                self._process = ctx.Process(target=_view_process, name="evslip-view",
+                                            args=(child, self.destination, self._logger_kwargs),
+                                            daemon=True)
+                self._process.start()
+                child.close()
+                if not self._conn.poll(timeout_s):
+                    self._process.terminate()
+                    raise ConfigError(f"the view process did not start within {timeout_s:g} s")
+                _, error = self._conn.recv()
+                if error is not None:
+                    self._process.join(5)
+                    raise ConfigError(f"the view could not open its destination: {error}")
             self._thread.start()
         return self
 
@@ -713,26 +814,29 @@ class RerunView:
         if rows is not None and len(rows):
             self._put("truth", ("truth", (rows.tobytes(), rows.dtype)))
 
-    # -- the view's thread ---------------------------------------------------------------------
+    # -- the sender ------------------------------------------------------------------------------
     def _handle(self, item: tuple) -> None:
-        """Gather an item (sent at the next :meth:`_flush`; at once when not threaded)."""
+        """Gather an item (sent at the next flush; at once when not threaded)."""
         self._batch[item[0]].append(item[1:])
         if not self.threaded:
-            self._flush()
+            _apply(self._payload(), self.logger)
 
-    def _flush(self) -> None:
-        """Send what was gathered: few large calls rather than many small ones (the view's
-        thread then holds the interpreter seldom, so the loop's thread seldom waits for it)."""
-        batch, lg = self._batch, self.logger
+    def _payload(self, *, finish: bool = False) -> dict[str, Any]:
+        """What was gathered, as a few arrays (few large Rerun calls rather than many small
+        ones, and cheap to pickle for the view process)."""
+        batch = self._batch
         self._batch = {k: [] for k in batch}
-        if batch["truth"]:  # first: the marker's pose for the images
-            lg.truth(_from_bytes(batch["truth"]))
+        out: dict[str, Any] = {}
+        if batch["truth"]:
+            out["truth"] = _from_bytes(batch["truth"])
         steps = [s for (s,) in batch["step"]]
+        thresholds = []
         for step in steps:
             if step.thresholds:
                 ends = [c.t_us for c in step.stage_changes if c.previous == Stage.SAMPLING]
                 t = int(ends[-1]) if ends else None
-                lg.thresholds_from(_threshold_rows(step.thresholds, t, step))
+                thresholds += _threshold_rows(step.thresholds, t, step)
+        out["thresholds"] = thresholds
         if batch["events"]:
             from evslip.core import EVENT_DTYPE
 
@@ -740,17 +844,28 @@ class RerunView:
             labs = [lab for _, lab in batch["events"]]
             lab = (None if any(x is None for x in labs) else
                    np.frombuffer(b"".join(labs), dtype=np.int8))
-            lg.events(evs, lab)
+            out["events"] = (evs, lab)
         if steps:
             rows = _window_rows(steps)
             if rows.size:
-                lg.windows(rows)
+                out["rows"] = rows
             sent = [c for step in steps for c in step.commands if c.sent]
             if sent:
-                lg.commands(np.array([c.t_us for c in sent], dtype=np.int64),
-                            np.array([c.force_pct for c in sent]))
+                out["commands"] = (np.array([c.t_us for c in sent], dtype=np.int64),
+                                   np.array([c.force_pct for c in sent]))
         if batch["ft"]:
-            lg.wrench(_from_bytes(batch["ft"]))
+            out["ft"] = _from_bytes(batch["ft"])
+        out["finish"] = finish
+        out["dropped"] = self.n_dropped
+        return out
+
+    def _send(self, payload: dict[str, Any]) -> None:
+        if self.in_process:
+            import pickle
+
+            self._conn.send_bytes(pickle.dumps(payload, protocol=5))
+        else:
+            _apply(payload, self.logger)
 
     def _work(self) -> None:
         try:
@@ -758,8 +873,7 @@ class RerunView:
             while not stop:
                 time.sleep(self.flush_s)  # (sleeping: the interpreter is the loop's)
                 stop = self._take()
-                self._flush()
-                self.logger.dropped(self.n_dropped)
+                self._send(self._payload(finish=stop))
         except BaseException as exc:  # the view dies, the loop goes on (reported at close)
             self.error = exc
             self._queue.clear()
@@ -774,23 +888,41 @@ class RerunView:
             batch[item[0]].append(item[1:])
         return False
 
-    def close(self, *, timeout_s: float = 30.0) -> dict[str, Any]:
-        """Send what is queued, flush the recording; returns ``{"dropped": {...}, "error"}``."""
+    def close(self, *, timeout_s: float = 60.0) -> dict[str, Any]:
+        """Send what is queued, flush the recording (end the view process); returns
+        ``{"dropped": {...}, "error": None or its text}``."""
         if not self.closed:
             self.closed = True
             if self.threaded and self._started:
                 self._queue.append(_STOP)
                 self._thread.join(timeout_s)
-            elif self.threaded:  # never started: handle what is queued here
-                self._take()
-            if self.error is None:
-                self.logger.pause = _no_pause
-                self._flush()
-                self.logger.finish()
-                self.logger.dropped(self.n_dropped)
-            self.recording.flush()
-        return {"dropped": dict(self.dropped), "error": None if self.error is None
-                else repr(self.error)}
+            else:
+                if self.threaded:  # never started: handle what is queued here
+                    self._take()
+                if self.logger is not None:
+                    self.logger.pause = _no_pause
+                if self.error is None and not self.in_process:
+                    _apply(self._payload(finish=True), self.logger)
+            if self._process is not None:
+                try:
+                    self._conn.send_bytes(b"")
+                    if self._conn.poll(timeout_s):
+                        _, error = self._conn.recv()
+                        if error is not None and self.error is None:
+                            self.error = error
+                    elif self.error is None:
+                        self.error = f"the view process did not finish within {timeout_s:g} s"
+                except (OSError, EOFError) as exc:
+                    self.error = self.error or exc
+                self._process.join(timeout_s)
+                if self._process.is_alive():
+                    self._process.terminate()
+            elif self.recording is not None:
+                self.recording.flush()
+        error = self.error
+        return {"dropped": dict(self.dropped),
+                "error": None if error is None else (error if isinstance(error, str)
+                                                     else repr(error))}
 
     # -- wiring --------------------------------------------------------------------------------
     def attach_simulation(self, simulation: Any) -> None:
@@ -936,15 +1068,16 @@ def watch(pipeline: Any, view: RerunView) -> ViewedPipeline:
     return ViewedPipeline(pipeline, view)
 
 
-def view_run(pipeline: Any, source: Any, recording: Any, *, span_ms: float = 20.0,
+def view_run(pipeline: Any, source: Any, target: Any, *, span_ms: float = 20.0,
              queue_size: int = 8192) -> ViewedPipeline:
     """The live view of ``pipeline`` run on ``source`` (``evslip run --view``): a threaded
-    :class:`RerunView` on ``recording``, with the simulator's truth when the source is the
-    simulator (its camera for the marker, its gripper for the actual force). Returns the
-    :class:`ViewedPipeline` to run; its ``close`` closes the view."""
+    :class:`RerunView` on ``target`` (a :class:`Destination`: a view process; or a recording
+    stream: a thread), with the simulator's truth when the source is the simulator (its camera
+    for the marker, its gripper for the actual force). Returns the :class:`ViewedPipeline` to
+    run; its ``close`` closes the view."""
     sim = getattr(source, "simulation", None)
     scenario = getattr(sim, "scenario", None)
-    view = RerunView(recording, source.geometry, window_us=pipeline.task.window_us,
+    view = RerunView(target, source.geometry, window_us=pipeline.task.window_us,
                      span_ms=span_ms, queue_size=queue_size,
                      origin_us=getattr(source, "start_us", 0) if sim is not None else None,
                      gripper=getattr(scenario, "gripper", None),
