@@ -5,6 +5,7 @@ own reader (no window, no browser)."""
 
 from __future__ import annotations
 
+import socket
 import sys
 import urllib.request
 
@@ -157,4 +158,7 @@ def test_web_viewer_serves_on_localhost_only():
         listening = [line for line in out.splitlines()
                      if f":{viewer.web_port} " in line or f":{viewer.grpc_port} " in line]
         assert listening and all("127.0.0.1:" in line for line in listening), listening
-    assert viewer.process.poll() is not None  # stopped
+    assert viewer.process.poll() is not None  # stopped, and nothing listens any more
+    for port in (viewer.web_port, viewer.grpc_port):
+        with socket.socket() as s:
+            assert s.connect_ex(("127.0.0.1", port)) != 0

@@ -166,18 +166,18 @@ class WebViewer:
     def __init__(self, *, web_port: int | None = None, grpc_port: int | None = None,
                  memory_limit: str = "25%") -> None:
         _rr()
-        exe = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
+        exe = rerun_executable()
         self.web_port = int(web_port) if web_port else free_port()
         self.grpc_port = int(grpc_port) if grpc_port else free_port()
-        if exe is None:
-            raise MissingDependencyError("the web viewer (the 'rerun' command)", "view",
-                                         "rerun-sdk")
         # memory_limit: the proxy keeps the data for late viewers; a bound keeps a long run
-        # from eating the machine (the oldest data goes first)
+        # from eating the machine (the oldest data goes first). A session of its own: stop()
+        # ends the whole group (the 'rerun' script runs the viewer binary as its child).
         self.process = subprocess.Popen(
             [exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(self.grpc_port),
              "--web-viewer-port", str(self.web_port), "--server-memory-limit", memory_limit],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
 
     @property
     def grpc_url(self) -> str:
@@ -209,19 +209,51 @@ class WebViewer:
                 time.sleep(0.1)
 
     def stop(self) -> None:
+        """End the server (its process group), idempotent."""
         if self.process.poll() is None:
-            self.process.terminate()
+            import signal
+
             try:
+                os.killpg(self.process.pid, signal.SIGTERM)
                 self.process.wait(5)
             except subprocess.TimeoutExpired:
-                self.process.kill()
+                os.killpg(self.process.pid, signal.SIGKILL)
                 self.process.wait()
+            except ProcessLookupError:
+                pass
 
     def __enter__(self) -> WebViewer:
         return self
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def _die_with_parent() -> None:
+    """(In the server's child process, Linux) SIGTERM it when evslip dies, however it dies:
+    a server left behind would hold its ports and the data."""
+    import ctypes
+    import signal
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def rerun_executable() -> str:
+    """The viewer binary of the installed rerun-sdk (``rerun_cli/rerun``), else the ``rerun``
+    command beside this Python or on PATH."""
+    try:
+        import rerun_cli
+
+        exe = os.path.join(os.path.dirname(rerun_cli.__file__), "rerun")
+        if os.path.isfile(exe) and os.access(exe, os.X_OK):
+            return exe
+    except ImportError:
+        pass
+    exe = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
+    if exe is None:
+        raise MissingDependencyError("the Rerun viewer (the 'rerun' command)", "view",
+                                     "rerun-sdk")
+    return exe
 
 
 def _has_display() -> bool:
@@ -665,7 +697,10 @@ def _view_process(conn: Any, destination: Destination, logger_kwargs: dict) -> N
     import pickle
 
     while True:
-        data = conn.recv_bytes()
+        try:
+            data = conn.recv_bytes()
+        except (EOFError, OSError):  # the loop's process is gone: end
+            data = b""
         if not data:
             break
         if error is None:
@@ -679,7 +714,10 @@ def _view_process(conn: Any, destination: Destination, logger_kwargs: dict) -> N
             rec.disconnect()
         except BaseException as exc:
             error = error or repr(exc)
-    conn.send(("done", error))
+    try:
+        conn.send(("done", error))
+    except (EOFError, OSError):
+        pass
 
 
 class RerunView:
@@ -1274,8 +1312,7 @@ def screenshot(rrd: str | os.PathLike[str], png: str | os.PathLike[str], *, time
     viewer to load the file (a software rasterizer is slow). Used for docs/view_lift_slip.png;
     not by the tests."""
     rr = _rr()
-    bin_dir = os.path.dirname(sys.executable)  # (the venv's rerun, also when not on PATH)
-    exe = shutil.which("rerun", path=bin_dir) or shutil.which("rerun")
+    exe = rerun_executable()  # (the venv's, also when it is not on PATH)
     viewer = rr.Viewer.spawn(headless=True, port=free_port(), hide_welcome_screen=True,
                              executable_path=exe,
                              extra_args=["--window-size", f"{size[0]}x{size[1]}"])
