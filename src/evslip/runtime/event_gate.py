@@ -63,25 +63,28 @@ class EventGate:
         if self.horizon is None or until_us > self.horizon:
             self.horizon = until_us
 
-    def admit(self, events: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def admit(self, events: np.ndarray, until_us: int | None = None
+              ) -> tuple[np.ndarray, np.ndarray | None]:
         """The events of the chunk the loop takes and their int8 labels (``None`` without a
-        feature detector); the labels are valid until the next chunk."""
+        feature detector); the labels are valid until the next chunk. ``until_us``: after
+        this chunk no event before it is taken any more (as :meth:`close_before`; one call
+        per chunk on the hot path)."""
         lab = None
         if self._label is not None and events.size:
             lab = self._label_accepted(events)
-            if lab is not None:
-                self.n_events += events.size
-                return events, lab
-        events = self._accept(events)
-        if not events.size:
-            return events, None
+        if lab is None:
+            events = self._accept(events)
+            if events.size and self.features is not None:
+                if self._label is not None:
+                    lab = self._label(events)
+                else:
+                    lab = self.features.process(events)[0]
+                    if lab.dtype != np.int8:
+                        lab = lab.astype(np.int8)
         self.n_events += events.size
-        if self.features is None:
-            return events, None
-        if self._label is not None:
-            return events, self._label(events)
-        lab = self.features.process(events)[0]
-        return events, lab if lab.dtype == np.int8 else lab.astype(np.int8)
+        if until_us is not None and (self.horizon is None or until_us > self.horizon):
+            self.horizon = until_us
+        return events, lab
 
     def floor(self) -> tuple[int, bool]:
         """Events older than this are refused: the newest accepted one, the horizon or the

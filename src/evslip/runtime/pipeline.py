@@ -317,7 +317,8 @@ class Pipeline:
         start_ns = time.perf_counter_ns()
         if wrench is not None and self.log is not None and len(wrench):
             self.log.append("wrench", wrench)
-        events, lab = self._admit(events)
+        horizon = _NONE if until_us is None else int(until_us)
+        events, lab = self._admit(events, None if until_us is None else horizon)
         if events.size:
             if self.event_tap is not None:
                 self._tap(events, lab)
@@ -327,10 +328,6 @@ class Pipeline:
                 lab = _NO_I8
         else:
             t, p, lab, has = _NO_T, _NO_I8, _NO_I8, False
-        horizon = _NONE
-        if until_us is not None:
-            horizon = int(until_us)
-            self.gate.close_before(horizon)
         return self._process(t, lab, p, has, horizon, start_ns)
 
     def _tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:

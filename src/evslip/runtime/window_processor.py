@@ -128,18 +128,6 @@ class StepResult:
         return rows
 
 
-class _Step:
-    """What one call collects (the lists of its :class:`StepResult`)."""
-
-    __slots__ = ("changes", "thresholds", "commands", "episodes")
-
-    def __init__(self) -> None:
-        self.changes: list[StageChange] = []
-        self.thresholds: list[Thresholds] = []
-        self.commands: list[GripCommand] = []
-        self.episodes: list[Episode] = []
-
-
 class WindowProcessor:
     """Closes and acts on windows (see the module docstring); :attr:`episodes` and
     :attr:`commands` are every ended episode and command of the run, :attr:`n_windows` the
@@ -168,10 +156,10 @@ class WindowProcessor:
         self.commands: list[GripCommand] = []
 
     # -- stage changes -------------------------------------------------------------------------
-    def _entered(self, changes: list[StageChange], step: _Step) -> None:
+    def _entered(self, changes: list[StageChange], step: StepResult) -> None:
         fd = self.windows
         for change in changes:
-            step.changes.append(change)
+            step.stage_changes.append(change)
             if self.log is not None:
                 self.log.append("stages", (change.t_us, int(change.stage), int(change.previous),
                                            change.reason.encode()[:16]))
@@ -192,7 +180,7 @@ class WindowProcessor:
         self.windows.reset()
         return ended
 
-    def _apply_due(self, window_start: int, step: _Step) -> None:
+    def _apply_due(self, window_start: int, step: StepResult) -> None:
         self.stages.apply_due(window_start, lambda changes: self._entered(changes, step))
 
     # -- the loop ------------------------------------------------------------------------------
@@ -210,7 +198,8 @@ class WindowProcessor:
         stages, machine, channel, calibration = (self.stages, self.stages.machine, self.channel,
                                                  self.calibration)
         w = self.task.window_us
-        step = _Step()
+        # the result collects the call's lists as it goes; its columns are set at the end
+        step = StepResult(self._out, self._floats, 0, 0, w, [], [], [], [])
         a0 = -1
         bound = stages.bound
         while True:
@@ -265,7 +254,7 @@ class WindowProcessor:
             bound = stages.bound if stages.bound > ws else ws + 1
         b0 = fd.col
         n = b0 - a0
-        if n and (step.changes or machine.stage is Stage.SAMPLING):
+        if n and (step.stage_changes or machine.stage is Stage.SAMPLING):
             calibration.keep(self._out, a0, b0)
         if step.thresholds:
             calibration.check()
@@ -279,8 +268,8 @@ class WindowProcessor:
         if step.commands:
             self.commands.extend(step.commands)
         self.n_windows += n
-        result = StepResult(self._out, self._floats, a0, b0, w, step.commands, step.changes,
-                            step.episodes, step.thresholds)
+        result = step
+        result._out, result._floats, result._a, result._b = self._out, self._floats, a0, b0
         # Timing: all the work since the last closed window, shared by the windows closed now.
         done_ns = time.perf_counter_ns()
         elapsed = done_ns - start_ns + self._carry_ns
