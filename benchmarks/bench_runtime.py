@@ -143,12 +143,13 @@ class TimedFeatures:
 
 
 def _viewed(pipeline: Pipeline, ea: EventArray, tmp: str):
-    """``pipeline`` watched by a live Rerun view saving to a file in ``tmp``."""
+    """``pipeline`` watched by a live Rerun view saving to a file in ``tmp`` (as ``evslip run
+    --view-save``: the Rerun calls in the view process)."""
     from evslip.viz import rerun_view as rv
 
-    rec = rv.open_recording(save=os.path.join(tmp, f"view{time.monotonic_ns()}.rrd"))
-    view = rv.RerunView(rec, ea.geometry, window_us=pipeline.task.window_us)
-    return rv.watch(pipeline, view), rec
+    dest = rv.Destination(save=os.path.join(tmp, f"view{time.monotonic_ns()}.rrd"))
+    view = rv.RerunView(dest, ea.geometry, window_us=pipeline.task.window_us)
+    return rv.watch(pipeline, view), view
 
 
 def per_window(ea: EventArray, task: TaskScript, threads: int = 1,
@@ -186,7 +187,6 @@ def per_window(ea: EventArray, task: TaskScript, threads: int = 1,
     target.finish()
     target.close()
     if rec is not None:
-        rec.disconnect()
         dropped = sum(target.view_report["dropped"].values())
         if dropped:
             print(f"  (the view dropped {dropped} item(s): {target.view_report['dropped']})")
@@ -251,8 +251,6 @@ def view_pair(args) -> None:
                 if with_view:
                     target, rec = _viewed(pipeline, ea, tmp)
                 report = run(ReplaySource(ea, speed=1.0, window_us=500), target)
-                if rec is not None:
-                    rec.disconnect()
                 s = pipeline.latency.summary()
                 extra = (f"; view dropped {sum(target.view_report['dropped'].values())}"
                          if with_view else "")

@@ -162,3 +162,45 @@ def test_web_viewer_serves_on_localhost_only():
     for port in (viewer.web_port, viewer.grpc_port):
         with socket.socket() as s:
             assert s.connect_ex(("127.0.0.1", port)) != 0
+
+
+def test_view_process_runs_at_idle_priority_and_from_an_unguarded_script(tmp_path):
+    """The view process is a plain ``python -m`` child (a script without a main guard works:
+    multiprocessing's spawn would have run it again), scheduled SCHED_IDLE on Linux."""
+    import os
+    import subprocess
+
+    script = tmp_path / "unguarded.py"
+    script.write_text(f"""
+import os, numpy as np
+from evslip.core import EVENT_DTYPE, SensorGeometry
+from evslip.runtime.pipeline import Pipeline
+from evslip.runtime.runner import run
+from evslip.runtime.sources import ReplaySource
+from evslip.runtime.stages import TaskScript
+from evslip.core import EventArray
+from evslip.viz import rerun_view as rv
+geom = SensorGeometry(24, 18)
+rng = np.random.default_rng(4)
+ev = np.zeros(20000, dtype=EVENT_DTYPE)
+ev["t"] = np.sort(rng.integers(0, 400000, ev.size))
+ev["x"] = rng.integers(0, 24, ev.size); ev["y"] = rng.integers(0, 18, ev.size)
+ev["p"] = rng.integers(0, 2, ev.size)
+task = TaskScript(approach="baseline", sampling_us=100000, grasp_us=0)
+view = rv.RerunView(rv.Destination(save={str(tmp_path / 'v.rrd')!r}), geom, window_us=500,
+                    queue_size=1 << 16)
+if hasattr(os, "SCHED_IDLE"):
+    print("policy", os.sched_getscheduler(view._process.pid) == os.SCHED_IDLE)
+watched = rv.watch(Pipeline(task, geometry=geom), view)
+report = run(ReplaySource(EventArray(ev, geom), window_us=500), watched)
+print("status", report.status, watched.view_report)
+""")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "status complete {'dropped': {'events': 0, 'windows': 0, 'ft': 0, 'truth': 0}, " \
+           "'error': None}" in out.stdout
+    if hasattr(os, "SCHED_IDLE"):
+        assert "policy True" in out.stdout
+    counts = rv.read_rrd_scalars(tmp_path / "v.rrd")["counts/raw/count"]
+    assert counts[0].size == 799 and counts[1].sum() > 0

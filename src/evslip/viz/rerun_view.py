@@ -660,9 +660,38 @@ class Destination:
                               name=self.name, truth=self.truth)
 
 
-def _apply(payload: Mapping[str, Any], lg: _Logger) -> None:
+def _cook(raw: Mapping[str, Any]) -> dict[str, Any]:
+    """A raw batch (:meth:`RerunView._payload`) as arrays."""
+    from evslip.core import EVENT_DTYPE
+
+    out: dict[str, Any] = {"thresholds": raw.get("thresholds"), "finish": raw.get("finish"),
+                           "dropped": raw.get("dropped", 0)}
+    if raw.get("truth"):
+        out["truth"] = _from_bytes(raw["truth"])
+    if raw.get("ft"):
+        out["ft"] = _from_bytes(raw["ft"])
+    if raw.get("events"):
+        pieces = raw["events"]
+        evs = np.frombuffer(b"".join(e for (e, _) in pieces), dtype=EVENT_DTYPE)
+        labs = [lab for (_, lab) in pieces]
+        lab = (None if any(x is None for x in labs) else
+               np.frombuffer(b"".join(labs), dtype=np.int8))
+        out["events"] = (evs, lab)
+    if raw.get("blocks"):
+        from evslip.runtime.pipeline import StepResult
+
+        out["rows"] = _concat([StepResult(o, f, 0, o.shape[1], w, [], [], [], []).rows()
+                               for o, f, w in raw["blocks"]])
+    if raw.get("commands"):
+        out["commands"] = (np.array([t for t, _ in raw["commands"]], dtype=np.int64),
+                           np.array([f for _, f in raw["commands"]], dtype=np.float64))
+    return out
+
+
+def _apply(raw: Mapping[str, Any], lg: _Logger) -> None:
     """One batch (:meth:`RerunView._payload`) into the logger, in the order the images need:
     the truth (the marker's pose) before the events."""
+    payload = _cook(raw)
     if payload.get("truth") is not None:
         lg.truth(payload["truth"])
     if payload.get("thresholds"):
@@ -766,7 +795,9 @@ class RerunView:
                                    span_us=max(1, round(span_ms * 1000)), origin_us=origin_us,
                                    gripper=gripper, camera=camera, marker_size_mm=marker_size_mm)
         self.destination = target if isinstance(target, Destination) else None
-        self.in_process = self.destination is not None and self.threaded
+        # (the view process needs a POSIX socket pair; elsewhere a thread of this process)
+        self.in_process = (self.destination is not None and self.threaded
+                           and os.name == "posix")
         self.recording = None
         self.logger: _Logger | None = None
         if not self.in_process:
@@ -798,24 +829,41 @@ class RerunView:
         if self.threaded and not self._started:
             self._started = True
             if self.in_process:
-                import multiprocessing
-
-                ctx = multiprocessing.get_context("spawn")  # (no fork of a threaded process)
-                self._conn, child = ctx.Pipe()
-                self._process = ctx.Process(target=_view_process, name="evslip-view",
-                                            args=(child, self.destination, self._logger_kwargs),
-                                            daemon=True)
-                self._process.start()
-                child.close()
-                if not self._conn.poll(timeout_s):
-                    self._process.terminate()
-                    raise ConfigError(f"the view process did not start within {timeout_s:g} s")
-                _, error = self._conn.recv()
-                if error is not None:
-                    self._process.join(5)
-                    raise ConfigError(f"the view could not open its destination: {error}")
+                self._start_process(timeout_s)
             self._thread.start()
         return self
+
+    def _start_process(self, timeout_s: float) -> None:
+        """``python -m evslip.viz.view_process`` on a socket pair (see that module for why not
+        :mod:`multiprocessing`); returns once it has opened its destination."""
+        import pickle
+        import socket as socket_module
+        from multiprocessing.connection import Connection
+
+        ours, theirs = socket_module.socketpair()
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, "-m", "evslip.viz.view_process", str(theirs.fileno())],
+                pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+        finally:
+            theirs.close()
+        self._conn = Connection(ours.detach())
+        try:
+            self._conn.send_bytes(pickle.dumps((self.destination, self._logger_kwargs)))
+            if not self._conn.poll(timeout_s):
+                raise ConfigError(f"the view process did not start within {timeout_s:g} s")
+            _, error = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            self._process.kill()
+            raise ConfigError(f"the view process ended at its start ({exc!r}); its errors are "
+                              "on stderr") from None
+        except ConfigError:
+            self._process.kill()
+            raise
+        if error is not None:
+            self._process.wait(5)
+            raise ConfigError(f"the view could not open its destination: {error}")
 
     @property
     def n_dropped(self) -> int:
@@ -860,13 +908,11 @@ class RerunView:
             _apply(self._payload(), self.logger)
 
     def _payload(self, *, finish: bool = False) -> dict[str, Any]:
-        """What was gathered, as a few arrays (few large Rerun calls rather than many small
-        ones, and cheap to pickle for the view process)."""
+        """What was gathered, as raw pieces: the sender (a thread of the loop's process) only
+        slices and joins, the view process (:func:`_cook`) builds the arrays, so the loop's
+        interpreter is busy for the view as briefly as can be."""
         batch = self._batch
         self._batch = {k: [] for k in batch}
-        out: dict[str, Any] = {}
-        if batch["truth"]:
-            out["truth"] = _from_bytes(batch["truth"])
         steps = [s for (s,) in batch["step"]]
         thresholds = []
         for step in steps:
@@ -874,28 +920,11 @@ class RerunView:
                 ends = [c.t_us for c in step.stage_changes if c.previous == Stage.SAMPLING]
                 t = int(ends[-1]) if ends else None
                 thresholds += _threshold_rows(step.thresholds, t, step)
-        out["thresholds"] = thresholds
-        if batch["events"]:
-            from evslip.core import EVENT_DTYPE
-
-            evs = np.frombuffer(b"".join(e for e, _ in batch["events"]), dtype=EVENT_DTYPE)
-            labs = [lab for _, lab in batch["events"]]
-            lab = (None if any(x is None for x in labs) else
-                   np.frombuffer(b"".join(labs), dtype=np.int8))
-            out["events"] = (evs, lab)
-        if steps:
-            rows = _window_rows(steps)
-            if rows.size:
-                out["rows"] = rows
-            sent = [c for step in steps for c in step.commands if c.sent]
-            if sent:
-                out["commands"] = (np.array([c.t_us for c in sent], dtype=np.int64),
-                                   np.array([c.force_pct for c in sent]))
-        if batch["ft"]:
-            out["ft"] = _from_bytes(batch["ft"])
-        out["finish"] = finish
-        out["dropped"] = self.n_dropped
-        return out
+        return {"truth": batch["truth"], "events": batch["events"], "ft": batch["ft"],
+                "blocks": _window_blocks(steps), "thresholds": thresholds,
+                "commands": [(c.t_us, c.force_pct) for step in steps for c in step.commands
+                             if c.sent],
+                "finish": finish, "dropped": self.n_dropped}
 
     def _send(self, payload: dict[str, Any]) -> None:
         if self.in_process:
@@ -952,9 +981,12 @@ class RerunView:
                         self.error = f"the view process did not finish within {timeout_s:g} s"
                 except (OSError, EOFError) as exc:
                     self.error = self.error or exc
-                self._process.join(timeout_s)
-                if self._process.is_alive():
-                    self._process.terminate()
+                try:
+                    self._process.wait(timeout_s)
+                except subprocess.TimeoutExpired:
+                    self._process.kill()
+                    self._process.wait()
+                self._conn.close()
             elif self.recording is not None:
                 self.recording.flush()
         error = self.error
@@ -995,24 +1027,19 @@ def _concat(arrays: list[np.ndarray]) -> np.ndarray:
     return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
 
 
-def _window_rows(steps: list[Any]) -> np.ndarray:
-    """The window rows of consecutive steps. Steps that continue each other in the same window
-    block are read as one range (one ``rows()`` instead of one per 0.5 ms window)."""
-    from evslip.runtime.pipeline import StepResult
-
-    parts: list[np.ndarray] = []
+def _window_blocks(steps: list[Any]) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    """The window columns of consecutive steps, copied out of the pipeline's block: steps that
+    continue each other in the same block are one slice (one copy instead of one per 0.5 ms
+    window). (Reads StepResult's block and column range, see its docstring.)"""
+    blocks: list[tuple[np.ndarray, np.ndarray, int]] = []
     run: list[Any] = []
 
     def close_run() -> None:
-        if not run:
-            return
-        first, last = run[0], run[-1]
-        if len(run) == 1:
-            parts.append(first.rows())
-        else:  # (the block and column range of StepResult: see its docstring)
-            parts.append(StepResult(first._out, first._floats, first._a, last._b,
-                                    first.window_us, [], [], [], []).rows())
-        run.clear()
+        if run:
+            first, last = run[0], run[-1]
+            blocks.append((first._out[:, first._a:last._b].copy(),
+                           first._floats[:, first._a:last._b].copy(), first.window_us))
+            run.clear()
 
     for step in steps:
         if not len(step):
@@ -1021,9 +1048,7 @@ def _window_rows(steps: list[Any]) -> np.ndarray:
             close_run()
         run.append(step)
     close_run()
-    if not parts:
-        return np.zeros(0, dtype=WINDOW_DTYPE)
-    return _concat(parts)
+    return blocks
 
 
 def _threshold_rows(thresholds: Iterable[Any], t_us: int | None, step: Any) -> list[ThresholdRow]:

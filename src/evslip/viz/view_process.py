@@ -1,0 +1,50 @@
+"""The view process of :class:`evslip.viz.rerun_view.RerunView`: ``python -m
+evslip.viz.view_process FD``.
+
+Started with :func:`subprocess.Popen` and a socket pair (not :mod:`multiprocessing`, whose
+spawned children import the parent's main module: a script without an ``if __name__ ==
+"__main__"`` guard would run again in them). ``FD`` is the child's end of the socket; the first
+message (pickled) is ``(destination, logger_kwargs)``, then batches follow (see
+:func:`evslip.viz.rerun_view._view_process`).
+"""
+
+from __future__ import annotations
+
+import pickle
+import sys
+from multiprocessing.connection import Connection
+
+
+def lowest_priority() -> None:
+    """Run this process (and the threads Rerun starts in it) only on CPU time nothing else
+    wants: ``SCHED_IDLE`` on Linux, else ``nice 19``. The loop's process keeps its cores; when
+    the machine is busy the view falls behind, and its queue drops, counted."""
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.nice(19)
+    except (AttributeError, OSError):
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    lowest_priority()  # (before Rerun is imported: its threads inherit the policy)
+    conn = Connection(int(argv[0]))
+    try:
+        destination, logger_kwargs = pickle.loads(conn.recv_bytes())
+    except (EOFError, OSError):
+        return 1
+    from evslip.viz.rerun_view import _view_process
+
+    _view_process(conn, destination, logger_kwargs)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
