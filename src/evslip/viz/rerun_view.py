@@ -641,9 +641,6 @@ class _Logger:
 
 
 # -- live: the off-thread view -----------------------------------------------------------------
-_STOP = object()
-
-
 @dataclass(frozen=True)
 class Destination:
     """Where a view goes, as plain values (a view process opens it, :func:`open_recording`):
@@ -666,17 +663,20 @@ def _cook(raw: Mapping[str, Any]) -> dict[str, Any]:
 
     out: dict[str, Any] = {"thresholds": raw.get("thresholds"), "finish": raw.get("finish"),
                            "dropped": raw.get("dropped", 0)}
-    if raw.get("truth"):
-        out["truth"] = _from_bytes(raw["truth"])
-    if raw.get("ft"):
-        out["ft"] = _from_bytes(raw["ft"])
-    if raw.get("events"):
-        pieces = raw["events"]
-        evs = np.frombuffer(b"".join(e for (e, _) in pieces), dtype=EVENT_DTYPE)
-        labs = [lab for (_, lab) in pieces]
-        lab = (None if any(x is None for x in labs) else
-               np.frombuffer(b"".join(labs), dtype=np.int8))
-        out["events"] = (evs, lab)
+    for kind in ("truth", "ft"):
+        pieces, dtype = raw.get(kind) or ([], None)
+        if pieces:
+            out[kind] = np.frombuffer(b"".join(pieces), dtype=dtype)
+    pieces, labelled = raw.get("events") or ([], False)
+    if pieces:
+        if labelled:  # each piece: its events' bytes, then its labels' (1 byte per event)
+            item = EVENT_DTYPE.itemsize
+            cut = [len(piece) // (item + 1) * item for piece in pieces]
+            out["events"] = (
+                np.frombuffer(b"".join(pc[:c] for pc, c in zip(pieces, cut)), dtype=EVENT_DTYPE),
+                np.frombuffer(b"".join(pc[c:] for pc, c in zip(pieces, cut)), dtype=np.int8))
+        else:
+            out["events"] = (np.frombuffer(b"".join(pieces), dtype=EVENT_DTYPE), None)
     if raw.get("blocks"):
         from evslip.runtime.pipeline import StepResult
 
@@ -807,17 +807,27 @@ class RerunView:
                 self.logger.pause = _yield
         self._process: Any = None
         self._conn: Any = None
-        # A deque, bounded by a length check: append and popleft are atomic in CPython, and a
-        # loop-thread append costs ~0.15 us (queue.Queue's put_nowait, with its lock and
-        # condition: ~1.8 us). The sender polls it every flush_s, so no wake-up is needed.
-        self._queue: deque = deque()
+        # One deque per stream, each bounded by a length check: append and popleft are atomic
+        # in CPython, and a loop-thread append costs ~0.15 us (queue.Queue's put_nowait, with
+        # its lock and condition: ~1.8 us). What the loop appends is not tracked by the
+        # garbage collector (bytes, ints), so the view adds no collections to the loop: an
+        # event chunk is its events' bytes followed by its labels' bytes; a step is the int
+        # ``a << 32 | b`` (its column range in the current window block, which is announced
+        # by a ``(block, floats, window_us)`` tuple when it changes); only a step with
+        # thresholds, commands or stage changes (a few per run) is kept as the StepResult.
         self.queue_size = queue_size
-        #: Items dropped because the queue was full, by kind (``events``, ``windows``, ``ft``,
-        #: ``truth``): the view lost them, the loop did not wait.
+        self._q: dict[str, deque] = {k: deque() for k in ("events", "windows", "ft", "truth")}
+        self._block: Any = None  # the window block the loop announced last
+        self._sender_block: Any = None  # ... and the one the sender has read to
+        self._labelled: bool | None = None
+        self._dtypes: dict[str, np.dtype] = {}
+        #: Items dropped because their queue was full, by stream (``events``, ``windows``,
+        #: ``ft``, ``truth``): the view lost them, the loop did not wait.
         self.dropped: dict[str, int] = {"events": 0, "windows": 0, "ft": 0, "truth": 0}
         self.error: BaseException | str | None = None
         self.closed = False
-        self._batch: dict[str, list] = {"events": [], "step": [], "ft": [], "truth": []}
+        self._stop = False
+        self._wake = threading.Event()
         self._thread = threading.Thread(target=self._work, name="evslip-view", daemon=True)
         self._started = False
         if self.threaded and start:
@@ -870,61 +880,119 @@ class RerunView:
         return sum(self.dropped.values())
 
     # -- loop-thread hooks (never block) -------------------------------------------------------
-    def _put(self, kind: str, item: tuple) -> None:
-        if not self.threaded:
-            self._handle(item)
-        elif len(self._queue) < self.queue_size:
-            if self.error is None:  # (a view that failed takes nothing more)
-                self._queue.append(item)
-        else:
-            self.dropped[kind] += 1
-
     def tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:
         """The pipeline's ``event_tap``: copies the chunk (its arrays live only during the
         call) and queues it. The copy is ``tobytes`` (0.1 us for 100 events; ``ndarray.copy``
         of the 13-byte unaligned event record takes ~4 us)."""
-        self._put("events", ("events", events.tobytes(),
-                             None if labels is None else labels.tobytes()))
+        q = self._q["events"]
+        if len(q) >= self.queue_size:
+            self.dropped["events"] += 1
+            return
+        if self._labelled is None:
+            self._labelled = labels is not None
+        if self._labelled:  # (a pipeline labels every chunk or none; flat if one lacks them)
+            q.append(events.tobytes() + (labels.tobytes() if labels is not None
+                                         else bytes(len(events))))
+        else:
+            q.append(events.tobytes())
+        if not self.threaded:
+            self._now()
 
     def step(self, result: Any) -> None:
-        """A :class:`~evslip.runtime.pipeline.StepResult`: queued as it is (see the module
-        docstring: its columns stay valid)."""
-        if len(result) or result.thresholds or result.commands:
-            self._put("windows", ("step", result))
+        """A :class:`~evslip.runtime.pipeline.StepResult` (see the module docstring: its
+        columns stay valid, so only their range is queued)."""
+        a, b = result._a, result._b
+        special = result.thresholds or result.commands or result.stage_changes
+        if a == b and not special:
+            return
+        q = self._q["windows"]
+        if len(q) >= self.queue_size:
+            self.dropped["windows"] += 1
+            return
+        if result._out is not self._block:
+            self._block = result._out
+            q.append((result._out, result._floats, result.window_us))
+        q.append(result if special else (a << 32) | b)
+        if not self.threaded:
+            self._now()
+
+    def _rows(self, kind: str, rows: np.ndarray | None) -> None:
+        if rows is None or not len(rows):
+            return
+        q = self._q[kind]
+        if len(q) >= self.queue_size:
+            self.dropped[kind] += 1
+            return
+        if kind not in self._dtypes:
+            self._dtypes[kind] = rows.dtype
+        q.append(rows.tobytes())
+        if not self.threaded:
+            self._now()
 
     def wrench(self, rows: np.ndarray | None) -> None:
-        if rows is not None and len(rows):
-            self._put("ft", ("ft", (rows.tobytes(), rows.dtype)))
+        """F/T rows (:data:`~evslip.io.rosbag.WRENCH_DTYPE`)."""
+        self._rows("ft", rows)
 
     def truth(self, rows: np.ndarray | None) -> None:
-        if rows is not None and len(rows):
-            self._put("truth", ("truth", (rows.tobytes(), rows.dtype)))
+        """Simulator truth rows (:data:`evslip.sim.truth.TRUTH_DTYPE`)."""
+        self._rows("truth", rows)
 
     # -- the sender ------------------------------------------------------------------------------
-    def _handle(self, item: tuple) -> None:
-        """Gather an item (sent at the next flush; at once when not threaded)."""
-        self._batch[item[0]].append(item[1:])
-        if not self.threaded:
-            _apply(self._payload(), self.logger)
+    def _now(self) -> None:
+        """(Not threaded) send what was just queued."""
+        _apply(self._payload(), self.logger)
 
     def _payload(self, *, finish: bool = False) -> dict[str, Any]:
-        """What was gathered, as raw pieces: the sender (a thread of the loop's process) only
+        """What is queued, as raw pieces: the sender (a thread of the loop's process) only
         slices and joins, the view process (:func:`_cook`) builds the arrays, so the loop's
         interpreter is busy for the view as briefly as can be."""
-        batch = self._batch
-        self._batch = {k: [] for k in batch}
-        steps = [s for (s,) in batch["step"]]
-        thresholds = []
-        for step in steps:
-            if step.thresholds:
-                ends = [c.t_us for c in step.stage_changes if c.previous == Stage.SAMPLING]
-                t = int(ends[-1]) if ends else None
-                thresholds += _threshold_rows(step.thresholds, t, step)
-        return {"truth": batch["truth"], "events": batch["events"], "ft": batch["ft"],
-                "blocks": _window_blocks(steps), "thresholds": thresholds,
-                "commands": [(c.t_us, c.force_pct) for step in steps for c in step.commands
-                             if c.sent],
+        taken = {}
+        for kind, q in self._q.items():
+            taken[kind] = [q.popleft() for _ in range(len(q))]
+        blocks, thresholds, commands = self._window_pieces(taken["windows"])
+        return {"truth": (taken["truth"], self._dtypes.get("truth")),
+                "ft": (taken["ft"], self._dtypes.get("ft")),
+                "events": (taken["events"], bool(self._labelled)),
+                "blocks": blocks, "thresholds": thresholds, "commands": commands,
                 "finish": finish, "dropped": self.n_dropped}
+
+    def _window_pieces(self, items: list[Any]) -> tuple[list, list, list]:
+        """The window queue's items as column blocks (contiguous ranges merged: one copy for
+        many windows), thresholds and sent commands."""
+        blocks: list[tuple[np.ndarray, np.ndarray, int]] = []
+        thresholds: list[ThresholdRow] = []
+        commands: list[tuple[int, float]] = []
+        cur = self._sender_block
+        lo = hi = -1
+
+        def close_range() -> None:
+            if hi > lo >= 0:
+                out, floats, w = cur
+                blocks.append((out[:, lo:hi].copy(), floats[:, lo:hi].copy(), w))
+
+        for item in items:
+            if isinstance(item, tuple):  # a new window block
+                close_range()
+                cur, lo, hi = item, -1, -1
+                continue
+            if isinstance(item, int):
+                a, b = item >> 32, item & 0xFFFFFFFF
+            else:  # a StepResult with thresholds / commands / stage changes
+                a, b = item._a, item._b
+                if item.thresholds:
+                    ends = [c.t_us for c in item.stage_changes if c.previous == Stage.SAMPLING]
+                    thresholds += _threshold_rows(item.thresholds, int(ends[-1]) if ends
+                                                  else None, item)
+                commands += [(c.t_us, c.force_pct) for c in item.commands if c.sent]
+            if b == a:
+                continue
+            if a != hi:
+                close_range()
+                lo = a
+            hi = b
+        close_range()
+        self._sender_block = cur
+        return blocks, thresholds, commands
 
     def _send(self, payload: dict[str, Any]) -> None:
         if self.in_process:
@@ -936,24 +1004,16 @@ class RerunView:
 
     def _work(self) -> None:
         try:
-            stop = False
-            while not stop:
-                time.sleep(self.flush_s)  # (sleeping: the interpreter is the loop's)
-                stop = self._take()
+            while True:
+                self._wake.wait(self.flush_s)  # (waiting: the interpreter is the loop's)
+                stop = self._stop
                 self._send(self._payload(finish=stop))
+                if stop:
+                    break
         except BaseException as exc:  # the view dies, the loop goes on (reported at close)
             self.error = exc
-            self._queue.clear()
-
-    def _take(self) -> bool:
-        """Move what is queued into the batch; whether the stop mark was among it."""
-        q, batch = self._queue, self._batch
-        for _ in range(len(q)):
-            item = q.popleft()
-            if item is _STOP:
-                return True
-            batch[item[0]].append(item[1:])
-        return False
+            for q in self._q.values():
+                q.clear()
 
     def close(self, *, timeout_s: float = 60.0) -> dict[str, Any]:
         """Send what is queued, flush the recording (end the view process); returns
@@ -961,11 +1021,10 @@ class RerunView:
         if not self.closed:
             self.closed = True
             if self.threaded and self._started:
-                self._queue.append(_STOP)
+                self._stop = True
+                self._wake.set()
                 self._thread.join(timeout_s)
-            else:
-                if self.threaded:  # never started: handle what is queued here
-                    self._take()
+            else:  # not threaded, or never started: what is queued is handled here
                 if self.logger is not None:
                     self.logger.pause = _no_pause
                 if self.error is None and not self.in_process:
@@ -1019,36 +1078,8 @@ def _no_pause() -> None:
     pass
 
 
-def _from_bytes(items: list[tuple[tuple[bytes, np.dtype]]]) -> np.ndarray:
-    return np.frombuffer(b"".join(b for ((b, _),) in items), dtype=items[0][0][1])
-
-
 def _concat(arrays: list[np.ndarray]) -> np.ndarray:
     return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
-
-
-def _window_blocks(steps: list[Any]) -> list[tuple[np.ndarray, np.ndarray, int]]:
-    """The window columns of consecutive steps, copied out of the pipeline's block: steps that
-    continue each other in the same block are one slice (one copy instead of one per 0.5 ms
-    window). (Reads StepResult's block and column range, see its docstring.)"""
-    blocks: list[tuple[np.ndarray, np.ndarray, int]] = []
-    run: list[Any] = []
-
-    def close_run() -> None:
-        if run:
-            first, last = run[0], run[-1]
-            blocks.append((first._out[:, first._a:last._b].copy(),
-                           first._floats[:, first._a:last._b].copy(), first.window_us))
-            run.clear()
-
-    for step in steps:
-        if not len(step):
-            continue
-        if run and not (step._out is run[-1]._out and step._a == run[-1]._b):
-            close_run()
-        run.append(step)
-    close_run()
-    return blocks
 
 
 def _threshold_rows(thresholds: Iterable[Any], t_us: int | None, step: Any) -> list[ThresholdRow]:
