@@ -749,6 +749,11 @@ def _view_process(conn: Any, destination: Destination, logger_kwargs: dict) -> N
         pass
 
 
+#: The interpreter's switch interval while a threaded view runs (CPython's default: 5 ms), the
+#: same as the ROS nodes' (``evslip.ros.common.SWITCH_INTERVAL_S``): see :meth:`RerunView.start`.
+VIEW_SWITCH_INTERVAL_S = 0.0002
+
+
 class RerunView:
     """The live view of a pipeline: loop-thread hooks that never wait; Rerun elsewhere.
 
@@ -840,6 +845,13 @@ class RerunView:
             self._started = True
             if self.in_process:
                 self._start_process(timeout_s)
+            # The loop's thread and the sender share the interpreter: with CPython's default
+            # 5 ms switch interval a window that becomes due while the sender works waits up to
+            # 5 ms for it; with VIEW_SWITCH_INTERVAL_S (as the ROS nodes ask for, for their
+            # transport threads) at most that. Restored at close.
+            self._switch_before = sys.getswitchinterval()
+            if self._switch_before > VIEW_SWITCH_INTERVAL_S:
+                sys.setswitchinterval(VIEW_SWITCH_INTERVAL_S)
             self._thread.start()
         return self
 
@@ -946,9 +958,15 @@ class RerunView:
         """What is queued, as raw pieces: the sender (a thread of the loop's process) only
         slices and joins, the view process (:func:`_cook`) builds the arrays, so the loop's
         interpreter is busy for the view as briefly as can be."""
-        taken = {}
+        taken: dict[str, list] = {}
+        pause = _yield if self.threaded else _no_pause
         for kind, q in self._q.items():
-            taken[kind] = [q.popleft() for _ in range(len(q))]
+            items = taken[kind] = []
+            for k in range(len(q)):
+                items.append(q.popleft())
+                if k & 255 == 255:
+                    pause()  # (the loop's thread gets the interpreter if it waits for it)
+            pause()
         blocks, thresholds, commands = self._window_pieces(taken["windows"])
         return {"truth": (taken["truth"], self._dtypes.get("truth")),
                 "ft": (taken["ft"], self._dtypes.get("ft")),
@@ -998,7 +1016,9 @@ class RerunView:
         if self.in_process:
             import pickle
 
-            self._conn.send_bytes(pickle.dumps(payload, protocol=5))
+            data = pickle.dumps(payload, protocol=5)
+            _yield()
+            self._conn.send_bytes(data)  # (writing releases the interpreter)
         else:
             _apply(payload, self.logger)
 
@@ -1024,6 +1044,8 @@ class RerunView:
                 self._stop = True
                 self._wake.set()
                 self._thread.join(timeout_s)
+                if sys.getswitchinterval() == VIEW_SWITCH_INTERVAL_S:  # (still ours)
+                    sys.setswitchinterval(self._switch_before)
             else:  # not threaded, or never started: what is queued is handled here
                 if self.logger is not None:
                     self.logger.pause = _no_pause
