@@ -159,3 +159,9 @@ def test_the_pipeline_is_the_composition_of_its_parts():
     assert p.faults is p._faults.faults and p.commands is p.processor.commands
     p.clock = lambda t_us: 0
     assert p.channel.clock is p.processor.clock is p.clock
+
+
+def test_a_feature_pipeline_given_no_array_says_so():
+    p = Pipeline(TASK, geometry=DAVIS240C)
+    with pytest.raises(SourceError, match="a source gave list"):
+        p.feed([1, 2, 3])

@@ -67,11 +67,21 @@ class EventGate:
               ) -> tuple[np.ndarray, np.ndarray | None]:
         """The events of the chunk the loop takes and their int8 labels (``None`` without a
         feature detector); the labels are valid until the next chunk. ``until_us``: after
-        this chunk no event before it is taken any more (as :meth:`close_before`; one call
-        per chunk on the hot path)."""
+        this chunk no event before it is taken any more (as :meth:`close_before`).
+
+        The common case in one check: every event of the chunk is acceptable, and the
+        detector labels it (``FeatureDetector.label`` given the floor). If any event is not
+        (``EventFormatError``: nothing changed), :meth:`_accept` sorts the chunk out first.
+        (One Python call per chunk on the hot path: this body is the fast path itself.)
+        """
         lab = None
-        if self._label is not None and events.size:
-            lab = self._label_accepted(events)
+        if (self._label is not None and isinstance(events, np.ndarray) and events.size
+                and (events.dtype is EVENT_DTYPE or events.dtype == EVENT_DTYPE)):
+            try:
+                lab = self._label(events, self.floor()[0])
+                self.t_max = self.features.t_last
+            except EventFormatError:
+                lab = None
         if lab is None:
             events = self._accept(events)
             if events.size and self.features is not None:
@@ -96,20 +106,6 @@ class EventGate:
         if origin != _NONE and origin > floor:
             return origin, True
         return floor, False
-
-    def _label_accepted(self, events: np.ndarray) -> np.ndarray | None:
-        """The common case in one check: every event of the chunk is acceptable, and the
-        detector labels it (``FeatureDetector.label`` with the floor). ``None`` if any event
-        is not (nothing changed: ``_accept`` then sorts the chunk out)."""
-        if not isinstance(events, np.ndarray) or (events.dtype is not EVENT_DTYPE
-                                                  and events.dtype != EVENT_DTYPE):
-            return None  # (_accept names the problem)
-        try:
-            lab = self._label(events, self.floor()[0])
-        except EventFormatError:
-            return None
-        self.t_max = self.features.t_last
-        return lab
 
     def _accept(self, events: np.ndarray) -> np.ndarray:
         """The events of a chunk the pipeline can take (see the policies in the module doc)."""
