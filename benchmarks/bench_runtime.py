@@ -244,6 +244,7 @@ def view_pair(args) -> None:
         # Real-time replay: the latency from each window's end to its result.
         name, ea, _ = streams[0]
         task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
+        lat99: dict[bool, list[float]] = {False: [], True: []}
         for _ in range(args.repeat):
             for with_view in (False, True):
                 pipeline = Pipeline(task, geometry=ea.geometry)
@@ -252,11 +253,16 @@ def view_pair(args) -> None:
                     target, rec = _viewed(pipeline, ea, tmp)
                 report = run(ReplaySource(ea, speed=1.0, window_us=500), target)
                 s = pipeline.latency.summary()
+                lat99[with_view].append(s.to_dict()["latency"]["p99_us"])
                 extra = (f"; view dropped {sum(target.view_report['dropped'].values())}"
                          if with_view else "")
                 print(f"real-time replay ({name}, feature/harris, speed 1, view "
                       f"{'on' if with_view else 'off'}, {report.wall_s:.2f} s): "
                       f"{s.describe()}{extra}")
+        off, on = min(lat99[False]), min(lat99[True])
+        print(f"real-time window end -> result p99, minimum of {args.repeat}: view off "
+              f"{off:.1f} us, on {on:.1f} us ({(on / off - 1) * 100:+.1f}%); medians "
+              f"{float(np.median(lat99[False])):.1f} / {float(np.median(lat99[True])):.1f} us")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
