@@ -60,7 +60,10 @@ def live_lift_slip(tmp_path_factory):
     # the view process (as evslip run --view-save); a queue that holds the whole run: the
     # comparison below needs every item (a real run keeps the default and may drop, counted)
     destination = rv.Destination(save=str(out / "live.rrd"), truth=True)
-    watched = rv.view_run(pipeline, source, destination, queue_size=1 << 16)
+    # (normal priority: on a shared test machine an idle-priority view could starve; the
+    # idle policy itself is tested in test_view_unit)
+    watched = rv.view_run(pipeline, source, destination, queue_size=1 << 16,
+                          low_priority=False)
     report = run(source, watched)
     assert report.status == "complete"
     return out, watched, pipeline

@@ -188,7 +188,7 @@ ev["x"] = rng.integers(0, 24, ev.size); ev["y"] = rng.integers(0, 18, ev.size)
 ev["p"] = rng.integers(0, 2, ev.size)
 task = TaskScript(approach="baseline", sampling_us=100000, grasp_us=0)
 view = rv.RerunView(rv.Destination(save={str(tmp_path / 'v.rrd')!r}), geom, window_us=500,
-                    queue_size=1 << 16)
+                    queue_size=1 << 16)  # (idle priority: ~0.1 s of its CPU time is needed)
 if hasattr(os, "SCHED_IDLE"):
     print("policy", os.sched_getscheduler(view._process.pid) == os.SCHED_IDLE)
 watched = rv.watch(Pipeline(task, geometry=geom), view)

@@ -667,16 +667,11 @@ def _cook(raw: Mapping[str, Any]) -> dict[str, Any]:
         pieces, dtype = raw.get(kind) or ([], None)
         if pieces:
             out[kind] = np.frombuffer(b"".join(pieces), dtype=dtype)
-    pieces, labelled = raw.get("events") or ([], False)
+    pieces, labels = raw.get("events") or ([], None)
     if pieces:
-        if labelled:  # each piece: its events' bytes, then its labels' (1 byte per event)
-            item = EVENT_DTYPE.itemsize
-            cut = [len(piece) // (item + 1) * item for piece in pieces]
-            out["events"] = (
-                np.frombuffer(b"".join(pc[:c] for pc, c in zip(pieces, cut)), dtype=EVENT_DTYPE),
-                np.frombuffer(b"".join(pc[c:] for pc, c in zip(pieces, cut)), dtype=np.int8))
-        else:
-            out["events"] = (np.frombuffer(b"".join(pieces), dtype=EVENT_DTYPE), None)
+        out["events"] = (np.frombuffer(b"".join(pieces), dtype=EVENT_DTYPE),
+                         None if labels is None else
+                         np.frombuffer(b"".join(labels), dtype=np.int8))
     if raw.get("blocks"):
         from evslip.runtime.pipeline import StepResult
 
@@ -783,19 +778,25 @@ class RerunView:
     threaded:
         ``False`` handles every item at once on the caller's thread (nothing dropped; for
         offline logging and tests).
+    low_priority:
+        Run the view process ``SCHED_IDLE`` (Linux; ``nice 19`` elsewhere): it only gets CPU
+        time nothing else wants, so on a busy machine the view falls behind and drops, the
+        loop does not. ``False``: normal priority (a test that needs every item in time on a
+        shared machine).
     """
 
     def __init__(self, target: Any, geometry: SensorGeometry, *, window_us: int,
                  span_ms: float = 20.0, queue_size: int = 8192, flush_s: float = 0.25,
                  threaded: bool = True, origin_us: int | None = None, gripper: Any = None,
                  camera: Any = None, marker_size_mm: float | None = None,
-                 start: bool = True) -> None:
+                 start: bool = True, low_priority: bool = True) -> None:
         if not (isinstance(span_ms, (int, float)) and math.isfinite(span_ms) and span_ms > 0):
             raise ConfigError(f"the view's span must be a positive number of ms, got {span_ms!r}")
         if not isinstance(queue_size, int) or queue_size < 1:
             raise ConfigError(f"queue_size must be a positive integer, got {queue_size!r}")
         self.threaded = bool(threaded)
         self.flush_s = float(flush_s)
+        self.low_priority = bool(low_priority)
         self._logger_kwargs = dict(geometry=geometry, window_us=window_us,
                                    span_us=max(1, round(span_ms * 1000)), origin_us=origin_us,
                                    gripper=gripper, camera=camera, marker_size_mm=marker_size_mm)
@@ -822,6 +823,7 @@ class RerunView:
         # thresholds, commands or stage changes (a few per run) is kept as the StepResult.
         self.queue_size = queue_size
         self._q: dict[str, deque] = {k: deque() for k in ("events", "windows", "ft", "truth")}
+        self._labels: deque = deque()  # the labels of the event chunks, one bytes each
         self._block: Any = None  # the window block the loop announced last
         self._sender_block: Any = None  # ... and the one the sender has read to
         self._labelled: bool | None = None
@@ -865,7 +867,8 @@ class RerunView:
         ours, theirs = socket_module.socketpair()
         try:
             self._process = subprocess.Popen(
-                [sys.executable, "-m", "evslip.viz.view_process", str(theirs.fileno())],
+                [sys.executable, "-m", "evslip.viz.view_process", str(theirs.fileno())]
+                + ([] if self.low_priority else ["--normal-priority"]),
                 pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL,
                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
         finally:
@@ -902,11 +905,12 @@ class RerunView:
             return
         if self._labelled is None:
             self._labelled = labels is not None
+        # (two appends: a concatenation would copy again, p99 3.3 us against 0.6 us; the
+        # labels go after the events, so the sender takes as many of each as there are labels)
+        q.append(events.tobytes())
         if self._labelled:  # (a pipeline labels every chunk or none; flat if one lacks them)
-            q.append(events.tobytes() + (labels.tobytes() if labels is not None
-                                         else bytes(len(events))))
-        else:
-            q.append(events.tobytes())
+            self._labels.append(labels.tobytes() if labels is not None
+                                else bytes(len(events)))
         if not self.threaded:
             self._now()
 
@@ -960,9 +964,14 @@ class RerunView:
         interpreter is busy for the view as briefly as can be."""
         taken: dict[str, list] = {}
         pause = _yield if self.threaded else _no_pause
+        # the labels first: the loop appends a chunk's events, then its labels, so there are
+        # at least as many event pieces as label pieces
+        n_labels = len(self._labels)
+        labels = [self._labels.popleft() for _ in range(n_labels)]
         for kind, q in self._q.items():
             items = taken[kind] = []
-            for k in range(len(q)):
+            n = n_labels if kind == "events" and self._labelled else len(q)
+            for k in range(n):
                 items.append(q.popleft())
                 if k & 255 == 255:
                     pause()  # (the loop's thread gets the interpreter if it waits for it)
@@ -970,7 +979,7 @@ class RerunView:
         blocks, thresholds, commands = self._window_pieces(taken["windows"])
         return {"truth": (taken["truth"], self._dtypes.get("truth")),
                 "ft": (taken["ft"], self._dtypes.get("ft")),
-                "events": (taken["events"], bool(self._labelled)),
+                "events": (taken["events"], labels if self._labelled else None),
                 "blocks": blocks, "thresholds": thresholds, "commands": commands,
                 "finish": finish, "dropped": self.n_dropped}
 
@@ -1185,7 +1194,7 @@ def watch(pipeline: Any, view: RerunView) -> ViewedPipeline:
 
 
 def view_run(pipeline: Any, source: Any, target: Any, *, span_ms: float = 20.0,
-             queue_size: int = 8192) -> ViewedPipeline:
+             queue_size: int = 8192, low_priority: bool = True) -> ViewedPipeline:
     """The live view of ``pipeline`` run on ``source`` (``evslip run --view``): a threaded
     :class:`RerunView` on ``target`` (a :class:`Destination`: a view process; or a recording
     stream: a thread), with the simulator's truth when the source is the simulator (its camera
@@ -1198,7 +1207,8 @@ def view_run(pipeline: Any, source: Any, target: Any, *, span_ms: float = 20.0,
                      origin_us=getattr(source, "start_us", 0) if sim is not None else None,
                      gripper=getattr(scenario, "gripper", None),
                      camera=getattr(sim, "camera", None) if sim is not None else None,
-                     marker_size_mm=getattr(scenario, "marker_size_mm", None))
+                     marker_size_mm=getattr(scenario, "marker_size_mm", None),
+                     low_priority=low_priority)
     if sim is not None:
         view.attach_simulation(sim)
     return watch(pipeline, view)

@@ -1,5 +1,5 @@
 """The view process of :class:`evslip.viz.rerun_view.RerunView`: ``python -m
-evslip.viz.view_process FD``.
+evslip.viz.view_process FD [--normal-priority]``.
 
 Started with :func:`subprocess.Popen` and a socket pair (not :mod:`multiprocessing`, whose
 spawned children import the parent's main module: a script without an ``if __name__ ==
@@ -34,7 +34,8 @@ def lowest_priority() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    lowest_priority()  # (before Rerun is imported: its threads inherit the policy)
+    if "--normal-priority" not in argv[1:]:
+        lowest_priority()  # (before Rerun is imported: its threads inherit the policy)
     conn = Connection(int(argv[0]))
     try:
         destination, logger_kwargs = pickle.loads(conn.recv_bytes())
