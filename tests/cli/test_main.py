@@ -9,7 +9,7 @@ import sys
 from evslip.cli.main import main
 
 ALL = ["control", "convert", "demo", "detect", "experiment", "features", "info", "run",
-       "simulate"]
+       "simulate", "view"]
 
 
 def test_help_lists_every_command(capsys):
