@@ -727,9 +727,16 @@ def _view_process(conn: Any, destination: Destination, logger_kwargs: dict) -> N
             data = b""
         if not data:
             break
+        try:
+            raw = pickle.loads(data)
+            bulk = [conn.recv_bytes() for _ in range(raw.pop("n_raw", 0))]
+        except (EOFError, OSError):
+            break
+        if bulk:  # the event bytes (and the label bytes), as one piece each
+            raw["events"] = ([bulk[0]], [bulk[1]] if len(bulk) > 1 else None)
         if error is None:
             try:
-                _apply(pickle.loads(data), lg)
+                _apply(raw, lg)
             except BaseException as exc:
                 error = repr(exc)
     if rec is not None:
@@ -1025,9 +1032,20 @@ class RerunView:
         if self.in_process:
             import pickle
 
-            data = pickle.dumps(payload, protocol=5)
+            # The bulk (the event and label bytes) goes raw, after a small pickled header:
+            # pickling it would hold the interpreter for one long C call (0.2-0.7 ms per
+            # batch, measured), a join is one memcpy; the writes release the interpreter.
+            pieces, labels = payload["events"]
+            head = dict(payload, events=None, n_raw=(0 if not pieces else
+                                                     1 if labels is None else 2))
+            data = pickle.dumps(head, protocol=5)
             _yield()
-            self._conn.send_bytes(data)  # (writing releases the interpreter)
+            self._conn.send_bytes(data)
+            if pieces:
+                for raw in (pieces, labels) if labels is not None else (pieces,):
+                    joined = b"".join(raw)
+                    _yield()
+                    self._conn.send_bytes(joined)
         else:
             _apply(payload, self.logger)
 
