@@ -46,3 +46,22 @@ def test_a_flush_writes_the_blocks_without_holding_the_rows_appended(tmp_path):
     log.append("windows", row)
     log.close()
     assert read_runlog(tmp_path / "run.h5").windows["raw"].tolist() == [0, 55]
+
+
+def test_a_writer_that_never_flushes_by_count_holds_rows_in_bounded_blocks(tmp_path):
+    """``buffer_rows`` beyond a block (the ROS nodes' writer thread asks for 2**62) allocates
+    one block per table and writes each block out as it fills, never calling the overridable
+    :meth:`flush` from inside ``append`` (a subclass may lock it)."""
+
+    class Locked(RunLogWriter):
+        def flush(self):
+            raise AssertionError("append called flush()")
+
+    log = Locked(tmp_path / "run.h5", window_us=500, buffer_rows=1 << 62, flush_every_s=1e9)
+    n = 0
+    for k in (5000, 5000, 20_000, 1):
+        log.append("windows", _rows(n, k))
+        n += k
+    log.close()
+    assert read_runlog(tmp_path / "run.h5").windows["start_us"].tolist() == \
+        (500 * np.arange(n)).tolist()

@@ -76,6 +76,9 @@ TABLES: dict[str, np.dtype] = {
 COMMAND_SENT, COMMAND_FAILED, COMMAND_RETRIED = 0, 1, 2
 
 
+_BLOCK_ROWS = 8192  # rows a table's block holds (8192 window rows: ~4 s at 2 kHz)
+
+
 def episode_rows(episodes: list[Episode]) -> np.ndarray:
     """Episodes as rows of :data:`EPISODE_DTYPE`."""
     out = np.zeros(len(episodes), dtype=EPISODE_DTYPE)
@@ -139,10 +142,11 @@ class RunLogWriter:
             raise
         # Rows wait in one preallocated block per table (copied in on append): a flush writes
         # a slice. (Concatenating a list of small structured arrays took ~30 ms per flush at
-        # 2 kHz, on the loop's thread.)
+        # 2 kHz, on the loop's thread.) ``buffer_rows`` beyond a block flushes when one fills.
         self._buffer_rows = max(1, int(buffer_rows))
+        self._block_rows = min(self._buffer_rows, _BLOCK_ROWS)
         self._pending: dict[str, np.ndarray] = {
-            name: np.empty(self._buffer_rows, dtype=dtype) for name, dtype in TABLES.items()}
+            name: np.empty(self._block_rows, dtype=dtype) for name, dtype in TABLES.items()}
         self._n_pending: dict[str, int] = dict.fromkeys(TABLES, 0)
         self._pending_rows = 0
         self._flush_every_s = float(flush_every_s)
@@ -174,10 +178,10 @@ class RunLogWriter:
             return
         rows = rows.astype(dtype, copy=False)
         n = self._n_pending[table]
-        if n + rows.size > self._buffer_rows:
-            self.flush()  # the block is full: written out first, in order
+        if n + rows.size > self._block_rows:
+            self._guarded(self._flush)  # the block is full: written out first, in order
             n = 0
-        if rows.size > self._buffer_rows:  # larger than a block: straight to the file
+        if rows.size > self._block_rows:  # larger than a block: straight to the file
             self._guarded(self._write, table, rows)
         else:
             self._pending[table][n:n + rows.size] = rows
