@@ -105,3 +105,19 @@ def test_event_frame_indexing_and_edges():
     np.testing.assert_array_equal(full, event_frame(ea, polarity=1) + event_frame(ea, polarity=0))
     with pytest.raises(ValueError, match="outside"):
         event_frame(ev, SensorGeometry(6, 5))
+
+
+def test_the_one_array_operations_take_a_recording_path(tmp_path):
+    """Issue 19 item 4: a path wherever an EventArray is taken (read through as_events)."""
+    from evslip.events import as_events, event_frame, select_polarity, slice_time
+    from evslip.io import write_events
+
+    ea = EventArray(make_events([1, 2, 3, 4], [0, 1, 2, 1], [0, 0, 1, 1], [1, 0, 1, 1]),
+                    SensorGeometry(3, 2))
+    path = tmp_path / "ev.h5"  # (evslip's HDF5 keeps the sensor size)
+    write_events(path, ea)
+    assert as_events(path).events.tolist() == ea.events.tolist()
+    assert slice_time(path, 2, 4).events["t"].tolist() == [2, 3]
+    assert slice_time(str(path), 2, 4).events["t"].tolist() == [2, 3]
+    assert select_polarity(path, "off").events["t"].tolist() == [2]
+    assert event_frame(path).tolist() == event_frame(ea).tolist()

@@ -2,8 +2,9 @@
 
 All functions take structured arrays of :data:`evslip.core.EVENT_DTYPE` (sorted by ``t``)
 and, where it makes sense, :class:`evslip.core.EventArray` (the result is then an
-``EventArray`` on the same geometry). Nothing is written into the inputs; results may be
-views of them.
+``EventArray`` on the same geometry); those that take one array take a recording's path too
+(read whole by :func:`~evslip.events.source.as_events`). Nothing is written into the inputs;
+results may be views of them.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import overload
 import numpy as np
 
 from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry, empty_events
+from evslip.events.source import as_events
 
 _POLARITY = {"on": 1, "off": 0, 1: 1, 0: 0}  # True and False hash as 1 and 0
 
@@ -41,6 +43,7 @@ def slice_time(events, t_start_us=None, t_end_us=None):
     >>> slice_time(ev, 20, 40)["t"].tolist()
     [20, 30]
     """
+    events = as_events(events)
     if isinstance(events, EventArray):
         return events.slice_time(t_start_us, t_end_us)
     arr = _array(events)
@@ -89,6 +92,7 @@ def select_polarity(events: np.ndarray | EventArray, polarity: int | str) -> np.
     """
     if polarity not in _POLARITY:
         raise ValueError(f"polarity must be 1/'on' or 0/'off', got {polarity!r}")
+    events = as_events(events)
     arr = _array(events)
     out = arr[arr["p"] == _POLARITY[polarity]]
     if isinstance(events, EventArray):
@@ -234,6 +238,7 @@ def event_frame(events: np.ndarray | EventArray, geometry: SensorGeometry | None
     >>> event_frame(ev, SensorGeometry(3, 2), signed=True).tolist()
     [[1, 0, 0], [0, 0, 0]]
     """
+    events = as_events(events)
     if geometry is None:
         if not isinstance(events, EventArray):
             raise ValueError("event_frame needs a geometry for a plain event array")
