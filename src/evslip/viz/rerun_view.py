@@ -657,6 +657,11 @@ class Destination:
                               name=self.name, truth=self.truth)
 
 
+def _new_round() -> tuple[dict[str, deque], deque]:
+    """Fresh queues: one per stream, and one for the event chunks' labels."""
+    return {k: deque() for k in ("events", "windows", "ft", "truth")}, deque()
+
+
 def _cook(raw: Mapping[str, Any]) -> dict[str, Any]:
     """A raw batch (:meth:`RerunView._payload`) as arrays."""
     from evslip.core import EVENT_DTYPE
@@ -829,8 +834,12 @@ class RerunView:
         # by a ``(block, floats, window_us)`` tuple when it changes); only a step with
         # thresholds, commands or stage changes (a few per run) is kept as the StepResult.
         self.queue_size = queue_size
-        self._q: dict[str, deque] = {k: deque() for k in ("events", "windows", "ft", "truth")}
-        self._labels: deque = deque()  # the labels of the event chunks, one bytes each
+        # The queues of the current round (one attribute, read once per hook call, so a hook
+        # never mixes two rounds): the sender swaps in fresh ones every flush and handles the
+        # round it retired the time before (by then no hook can still be appending to it),
+        # with C-level joins instead of a Python loop over the items.
+        self._round = _new_round()
+        self._retired: tuple | None = None
         self._block: Any = None  # the window block the loop announced last
         self._sender_block: Any = None  # ... and the one the sender has read to
         self._labelled: bool | None = None
@@ -906,7 +915,8 @@ class RerunView:
         """The pipeline's ``event_tap``: copies the chunk (its arrays live only during the
         call) and queues it. The copy is ``tobytes`` (0.1 us for 100 events; ``ndarray.copy``
         of the 13-byte unaligned event record takes ~4 us)."""
-        q = self._q["events"]
+        qs, labels_q = self._round
+        q = qs["events"]
         if len(q) >= self.queue_size:
             self.dropped["events"] += 1
             return
@@ -916,8 +926,7 @@ class RerunView:
         # labels go after the events, so the sender takes as many of each as there are labels)
         q.append(events.tobytes())
         if self._labelled:  # (a pipeline labels every chunk or none; flat if one lacks them)
-            self._labels.append(labels.tobytes() if labels is not None
-                                else bytes(len(events)))
+            labels_q.append(labels.tobytes() if labels is not None else bytes(len(events)))
         if not self.threaded:
             self._now()
 
@@ -928,7 +937,7 @@ class RerunView:
         special = result.thresholds or result.commands or result.stage_changes
         if a == b and not special:
             return
-        q = self._q["windows"]
+        q = self._round[0]["windows"]
         if len(q) >= self.queue_size:
             self.dropped["windows"] += 1
             return
@@ -942,7 +951,7 @@ class RerunView:
     def _rows(self, kind: str, rows: np.ndarray | None) -> None:
         if rows is None or not len(rows):
             return
-        q = self._q[kind]
+        q = self._round[0][kind]
         if len(q) >= self.queue_size:
             self.dropped[kind] += 1
             return
@@ -963,30 +972,34 @@ class RerunView:
     # -- the sender ------------------------------------------------------------------------------
     def _now(self) -> None:
         """(Not threaded) send what was just queued."""
-        _apply(self._payload(), self.logger)
+        _apply(self._payload(now=True), self.logger)
 
-    def _payload(self, *, finish: bool = False) -> dict[str, Any]:
-        """What is queued, as raw pieces: the sender (a thread of the loop's process) only
-        slices and joins, the view process (:func:`_cook`) builds the arrays, so the loop's
-        interpreter is busy for the view as briefly as can be."""
-        taken: dict[str, list] = {}
-        pause = _yield if self.threaded else _no_pause
-        # the labels first: the loop appends a chunk's events, then its labels, so there are
-        # at least as many event pieces as label pieces
-        n_labels = len(self._labels)
-        labels = [self._labels.popleft() for _ in range(n_labels)]
-        for kind, q in self._q.items():
-            items = taken[kind] = []
-            n = n_labels if kind == "events" and self._labelled else len(q)
-            for k in range(n):
-                items.append(q.popleft())
-                if k & 255 == 255:
-                    pause()  # (the loop's thread gets the interpreter if it waits for it)
-            pause()
-        blocks, thresholds, commands = self._window_pieces(taken["windows"])
-        return {"truth": (taken["truth"], self._dtypes.get("truth")),
-                "ft": (taken["ft"], self._dtypes.get("ft")),
-                "events": (taken["events"], labels if self._labelled else None),
+    def _payload(self, *, finish: bool = False, now: bool = False) -> dict[str, Any]:
+        """What was queued, as raw pieces: the sender (a thread of the loop's process) only
+        joins and slices, the view process (:func:`_cook`) builds the arrays, so the loop's
+        interpreter is busy for the view as briefly as can be. A threaded view sends the
+        round it retired at its previous flush (0.25 s later than it was queued); ``finish``
+        and ``now`` (not threaded) take the current round too."""
+        current, self._round = self._round, _new_round()
+        rounds = [r for r in (self._retired,) if r is not None]
+        if finish or now or not self.threaded:
+            rounds.append(current)
+            self._retired = None
+        else:
+            self._retired = current
+        parts: dict[str, list] = {"events": [], "labels": [], "windows": [], "ft": [],
+                                  "truth": []}
+        for qs, labels in rounds:
+            for kind, q in qs.items():
+                if q:
+                    parts[kind].append(b"".join(q) if kind != "windows" else list(q))
+            if labels:
+                parts["labels"].append(b"".join(labels))
+        windows = [item for chunk in parts["windows"] for item in chunk]
+        blocks, thresholds, commands = self._window_pieces(windows)
+        return {"truth": (parts["truth"], self._dtypes.get("truth")),
+                "ft": (parts["ft"], self._dtypes.get("ft")),
+                "events": (parts["events"], parts["labels"] if self._labelled else None),
                 "blocks": blocks, "thresholds": thresholds, "commands": commands,
                 "finish": finish, "dropped": self.n_dropped}
 
@@ -1059,8 +1072,7 @@ class RerunView:
                     break
         except BaseException as exc:  # the view dies, the loop goes on (reported at close)
             self.error = exc
-            for q in self._q.values():
-                q.clear()
+            self._round, self._retired = _new_round(), None
 
     def close(self, *, timeout_s: float = 60.0) -> dict[str, Any]:
         """Send what is queued, flush the recording (end the view process); returns
