@@ -244,3 +244,23 @@ def test_a_failing_event_tap_is_switched_off_and_the_loop_goes_on(synthetic):
     assert commands_of(tapped) == commands_of(run_replay(synthetic, SYN_TASK))
     with pytest.raises(ConfigError, match="event_tap"):
         Pipeline(SYN_TASK, geometry=synthetic.geometry, event_tap=5)
+
+
+def test_monitoring_asked_right_after_the_grasp_follows_it(synthetic):
+    """GRASPING then MONITORING asked back to back while sampling (the grasp not applied
+    yet): both take effect at the next boundary; the noise sampled so far is not 'none'."""
+    ev = synthetic.events
+    t0 = int(ev["t"][0])
+    p = Pipeline(TASK_PRESETS["external"], geometry=synthetic.geometry)
+    p.trigger("SAMPLING")
+    p.feed(ev[ev["t"] < t0 + 300_000])
+    assert p.stage == Stage.SAMPLING
+    t_grasp = p.trigger("GRASPING")
+    t_mon = p.trigger("MONITORING")
+    assert t_mon == t_grasp
+    p.feed(ev[ev["t"] >= t0 + 300_000])
+    p.finish()
+    kinds = [(c.stage, c.reason) for c in p.machine.history]
+    assert kinds[:3] == [(Stage.SAMPLING, "trigger"), (Stage.GRASPING, "trigger"),
+                         (Stage.MONITORING, "trigger")]
+    assert p.thresholds is not None and len(p.episodes) == 1

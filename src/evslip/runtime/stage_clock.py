@@ -93,7 +93,10 @@ class StageClock:
             raise ConfigError("the task is DONE")
         calibration = self._calibration
         if target in (Stage.GRASPING, Stage.MONITORING) and calibration.thresholds is None:
-            sampled = self._windows.sampler().n_windows if current == Stage.SAMPLING else 0
+            # the sampling still running (a GRASPING asked for and not yet applied ends it:
+            # its windows count), else none
+            sampled = (self._windows.sampler().n_windows
+                       if self.machine.stage == Stage.SAMPLING else 0)
             if sampled < calibration.min_windows:
                 raise ConfigError(
                     f"cannot start {target.name}: the noise has not been sampled yet "
