@@ -391,6 +391,16 @@ def decode_dvs_message(raw: bytes | memoryview, *, ros_version: int = 1
     return events, int(width), int(height)
 
 
+def stamp_us(sec: int, nanosec: int) -> int:
+    """A ROS ``header.stamp`` in microseconds, rounded to the nearest one as every stamp evslip
+    reads (bags, topics, F/T rows alike).
+
+    >>> stamp_us(7, 999_999_499), stamp_us(7, 999_999_500)
+    (7999999, 8000000)
+    """
+    return int(sec) * 1_000_000 + (int(nanosec) + 500) // 1000
+
+
 def decode_wrench_message(raw: bytes | memoryview) -> np.ndarray:
     """One serialized ROS 1 ``geometry_msgs/WrenchStamped`` as a row of :data:`WRENCH_DTYPE`
     (time from the header stamp)."""
@@ -896,7 +906,7 @@ def read_wrench(path: str | os.PathLike[str], topic: str | None = None) -> np.nd
                 m = (store.deserialize_ros1(raw, WRENCH_STAMPED) if bag.ros_version == 1
                      else store.deserialize_cdr(raw, WRENCH_STAMPED))
                 s = m.header.stamp
-                t_us = int(s.sec) * 1_000_000 + (int(s.nanosec) + 500) // 1000  # rounded
+                t_us = stamp_us(s.sec, s.nanosec)
                 if t_us == 0:
                     t_us = (int(stamp_ns) + 500) // 1000
                 f, q = m.wrench.force, m.wrench.torque
@@ -920,5 +930,6 @@ __all__ = [
     "open_bag",
     "packet_fields",
     "read_wrench",
+    "stamp_us",
     "typestore",
 ]

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from evslip.errors import ConfigError, EvslipError, GripperError, MissingDependencyError
-from evslip.io.rosbag import WRENCH_DTYPE
+from evslip.io.rosbag import WRENCH_DTYPE, stamp_us
 from evslip.ros import common
 from evslip.runtime.sinks import NullSink
 
@@ -344,8 +344,8 @@ class SlipNode2:
 
     def _on_wrench(self, msg: Any) -> None:
         s, f, q = msg.header.stamp, msg.wrench.force, msg.wrench.torque
-        row = np.array([(int(s.sec) * 1_000_000 + int(s.nanosec) // 1000, f.x, f.y, f.z,
-                         q.x, q.y, q.z)], dtype=WRENCH_DTYPE)
+        row = np.array([(stamp_us(s.sec, s.nanosec), f.x, f.y, f.z, q.x, q.y, q.z)],
+                       dtype=WRENCH_DTYPE)  # rounded to the microsecond, as bags are read
         if not self.host.put_wrench(row) and not self._wrench_warned:
             self._wrench_warned = True
             self.node.get_logger().warn("evslip: F/T samples before the first event message "
