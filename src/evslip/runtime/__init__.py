@@ -16,7 +16,7 @@ Every public name is importable from the package (``from evslip.runtime import P
 TaskScript``), loaded on first use. See ``docs/runtime.md`` and ``docs/api.md``.
 """
 
-import importlib
+from evslip.core.lazy import lazy_exports
 
 #: The public names of the stage and the module each lives in.
 _EXPORTS = {
@@ -45,20 +45,4 @@ _EXPORTS = {
         "run", "RunReport", "LiveSession", "realtime_gc",
     ),
 }
-_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    # Each name is imported from its module on first use, so that importing the package
-    # stays cheap (the run log needs h5py, the sources their optional packages).
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__all__, __getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)

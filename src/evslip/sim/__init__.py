@@ -15,7 +15,7 @@ modules need ``mujoco``, the ``[sim]`` extra. The modules:
 >>> step = Simulation("load", seed=1).advance_to(500_000)  # doctest: +SKIP
 """
 
-import importlib
+from evslip.core.lazy import lazy_exports
 
 #: The public names of the stage and the module each lives in.
 _EXPORTS = {
@@ -56,20 +56,4 @@ _EXPORTS = {
         "VisionPipeline",
     ),
 }
-_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    # Each name is imported from its module on first use, so that importing the package
-    # stays cheap (the physics needs mujoco).
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__all__, __getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)

@@ -5,7 +5,7 @@ Every public name is importable from the package (``from evslip.viz import plot_
 loaded on first use: importing the package imports neither matplotlib nor rerun.
 """
 
-import importlib
+from evslip.core.lazy import lazy_exports
 
 #: The public names of the stage and the module each lives in.
 _EXPORTS = {
@@ -27,20 +27,4 @@ _EXPORTS = {
         "detection_rows",
     ),
 }
-_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    # Each name is imported from its module on first use, so that importing the package
-    # stays cheap (matplotlib and rerun load in seconds).
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__all__, __getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
