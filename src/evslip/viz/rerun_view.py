@@ -780,9 +780,9 @@ class RerunView:
         event time, smooth to scrub through, and enough events per image at slip rates to show
         the marker's outline; 0.5 ms windows would give 2000 sparse images per second).
     queue_size:
-        Items (event chunks, step results, F/T and truth packets) the queue holds before it
-        drops (default 8192: 1 s of 0.5 ms windows with four items each, four times what one
-        flush period brings, so a view that stalls for up to a second loses nothing).
+        Items (event chunks, steps, F/T or truth packets) each stream's queue takes per flush
+        period before it drops (default 8192: 16 times the 512 windows of 0.25 s, so a view
+        that stalls for up to ~4 s loses nothing).
     flush_s:
         Wall time between batched sends (default 0.25 s: four updates per second in the
         viewer; each send is one Rerun call per entity, ~0.3 ms of fixed cost, so batching
