@@ -15,11 +15,12 @@ import time
 import numpy as np
 import pytest
 
-from evslip.cli.cmd_features import LabelsFile, label_recording
 from evslip.cli.main import main
 from evslip.core import DAVIS240C, EventArray, make_events
 from evslip.features import make_detector
+from evslip.features.recording import label_recording
 from evslip.io import write_events
+from evslip.io.labels import LabelsFile
 
 from .helpers import load_sequence
 
