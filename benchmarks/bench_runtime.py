@@ -286,7 +286,9 @@ def main() -> None:
 
         streams.append(("real shapes_rotation (DAVIS 240C)", read_events(real), 10_000))
     detectors = [("feature", "harris", "paper", 1), ("feature", "harris", "paper", 2),
-                 ("feature", "arcstar", "paper", 1), ("baseline", "harris", "paper", 1)]
+                 # ARC* labels no edges: its own approach is corners alone (the feature approach
+                 # refuses it since issue 14)
+                 ("corner", "arcstar", "paper", 1), ("baseline", "harris", "paper", 1)]
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
           f"(2 cores shared); {args.repeat} runs each, the minimum of each figure")
     header = (f"{'stream':<34}{'approach':<17}{'ev/win':>7}{'wall50':>8}{'wall99':>8}"
@@ -320,13 +322,14 @@ def main() -> None:
     ea = streams[1][1] if len(streams) > 1 else streams[0][1]
     task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
     for det, threads in (("harris", 1), ("harris", 2), ("arcstar", 1)):
-        t = TaskScript(**{**task.to_dict(), "detector": det})
+        approach = "corner" if det == "arcstar" else "feature"
+        t = TaskScript(**{**task.to_dict(), "detector": det, "approach": approach})
         pipeline = Pipeline(t, geometry=ea.geometry, feature_threads=threads)
         report = run(ReplaySource(ea, speed=1.0, window_us=500), pipeline)
         s = pipeline.latency.summary()
         x2 = " x2" if threads == 2 else ""
         print(f"\nreal-time replay ({streams[1][0] if len(streams) > 1 else streams[0][0]}, "
-              f"feature/{det}{x2}, speed 1, {report.wall_s:.2f} s): {s.describe()}")
+              f"{approach}/{det}{x2}, speed 1, {report.wall_s:.2f} s): {s.describe()}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
