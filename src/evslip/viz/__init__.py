@@ -24,7 +24,9 @@ _EXPORTS = {
     "evslip.viz.rerun_view": (
         "RerunView", "ViewedPipeline", "WebViewer", "watch", "open_recording", "blueprint",
         "log_detection", "log_runlog", "log_sim_folder", "read_sim_folder", "is_sim_folder",
-        "detection_rows",
+        "detection_rows", "Destination", "view_run", "view_path", "DetectSettings",
+        "read_rrd_scalars", "read_rrd_states", "read_rrd_images", "screenshot", "EventImager",
+        "ENTITIES", "EVENT_CLASSES",
     ),
 }
 __all__, __getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
