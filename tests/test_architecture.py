@@ -8,10 +8,10 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "evslip"
 # Shared vocabulary first, then the stages in data-flow order.
 ORDER = ["core", "errors", "io", "events", "features", "detection", "control", "sim",
-         "runtime", "ros", "ros2", "viz", "experiments", "cli"]
+         "runtime", "viz", "ros", "ros2", "experiments", "cli"]
 RANK = {name: i for i, name in enumerate(ORDER)}
-# viz draws results of detection/control/runtime but is imported by detection's CLI only
-# through the cli stage; library stages may not import viz except experiments and cli.
+# viz draws results of detection/control/runtime; above it only the ROS nodes (their ~view
+# parameter: the live Rerun view), experiments and cli may import it.
 
 
 def _stage_of(module_parts: list[str]) -> str | None:

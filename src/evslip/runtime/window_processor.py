@@ -64,6 +64,17 @@ class StepResult:
     def __len__(self) -> int:
         return self._b - self._a
 
+    def columns(self) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """``(block, floats, a, b)``: the pipeline's window block (int64, one row per
+        ``FusedWindowDetector`` output column ``O_*``), its float block (force_pct,
+        processing_us, latency_us) and this call's column range ``[a, b)`` in both.
+
+        No copy: for an observer that keeps the range rather than the arrays (the live view).
+        The block is written once per window and replaced, not overwritten, when it is full,
+        so the range stays valid after the next feed too; a new block is a new object
+        (compare with ``is``). Read the columns, never write them."""
+        return self._out, self._floats, self._a, self._b
+
     def _row(self, row: int) -> np.ndarray:
         return self._out[row, self._a:self._b]
 

@@ -36,6 +36,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Iterable, Mapping
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -663,7 +664,8 @@ def _new_round() -> tuple[dict[str, deque], deque]:
 
 
 def _cook(raw: Mapping[str, Any]) -> dict[str, Any]:
-    """A raw batch (:meth:`RerunView._payload`) as arrays."""
+    """A raw batch (:meth:`RerunView._payload`, or :func:`_decode_batch` of one the view
+    process was sent) as arrays."""
     from evslip.core import EVENT_DTYPE
 
     out: dict[str, Any] = {"thresholds": raw.get("thresholds"), "finish": raw.get("finish"),
@@ -710,50 +712,369 @@ def _apply(raw: Mapping[str, Any], lg: _Logger) -> None:
         lg.dropped(payload["dropped"])
 
 
-def _view_process(conn: Any, destination: Destination, logger_kwargs: dict) -> None:
-    """The view process: opens the destination, then applies every batch it is sent until an
-    empty message; answers ``("ready", None)`` once open and ``("done", error or None)`` at the
-    end. After an error it keeps reading (and discards) so the sender never blocks on a full
-    pipe."""
+# -- the view process's messages: a JSON header, then raw buffers (no pickle) -----------------
+# Every message is one ``Connection.send_bytes``: a header (strict JSON, UTF-8: an object with
+# ``type`` and ``buffers``, the byte lengths of the raw buffers that follow, one message each),
+# then those buffers. Types: ``init`` (the destination and the logger's settings), ``batch``
+# (arrays as ``{"buffer": i, "dtype": ..., "shape": [...]}`` specs into the buffers; numbers,
+# strings and lists otherwise), ``end``; the view process answers ``ready`` and ``done``
+# (``error``: null or its text). The view process never unpickles or evaluates anything: a
+# message that is not such a header is refused (:class:`EventFormatError`) and the process ends.
+
+#: Largest header the view process reads (a batch's header is a few kB; 16 MiB is far beyond
+#: any, and bounds what a corrupt length could make it allocate).
+MAX_HEADER_BYTES = 1 << 24
+_MESSAGE_TYPES = ("init", "batch", "end", "ready", "done")
+
+
+def _send_message(conn: Any, header: Mapping[str, Any], buffers: Iterable[Any] = (),
+                  pause: Any = None) -> None:
+    """Write one message (``pause`` is called before each write: the sender thread yields
+    the interpreter there)."""
+    views = [memoryview(b).cast("B") for b in buffers]
+    data = json.dumps({**header, "buffers": [v.nbytes for v in views]}, allow_nan=False,
+                      separators=(",", ":")).encode("utf-8")
+    for piece in (data, *views):
+        if pause is not None:
+            pause()
+        conn.send_bytes(piece)
+
+
+def _refuse(index: int, what: str) -> EventFormatError:
+    return EventFormatError(f"malformed view message: {what}", message_index=index)
+
+
+def _recv_message(conn: Any, index: int) -> tuple[dict[str, Any], list[bytes]]:
+    """Read one message: ``(header, buffers)``; :class:`EventFormatError` (naming message
+    ``index``) when it is not a strict-JSON header of a known type with its buffers."""
+    try:
+        data = conn.recv_bytes(MAX_HEADER_BYTES)
+    except OSError as exc:
+        if "bad message length" in str(exc):
+            raise _refuse(index, f"a header longer than {MAX_HEADER_BYTES} bytes") from None
+        raise
+
+    def no_constant(name: str) -> None:  # NaN / Infinity: not strict JSON
+        raise ValueError(f"{name} is not strict JSON")
+
+    try:
+        header = json.loads(data.decode("utf-8"), parse_constant=no_constant)
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise _refuse(index, f"not a JSON header ({type(exc).__name__}: {exc}; first bytes "
+                             f"{bytes(data[:16])!r})") from None
+    if not isinstance(header, dict) or header.get("type") not in _MESSAGE_TYPES:
+        raise _refuse(index, f"not an object with a type of {', '.join(_MESSAGE_TYPES)}")
+    lengths = header.get("buffers")
+    if not (isinstance(lengths, list) and all(_is_int(n) and n >= 0 for n in lengths)):
+        raise _refuse(index, "'buffers' must be a list of byte lengths")
+    buffers = []
+    for k, n in enumerate(lengths):
+        buf = conn.recv_bytes()
+        if len(buf) != n:
+            raise _refuse(index, f"buffer {k} holds {len(buf)} bytes, its header says {n}")
+        buffers.append(buf)
+    return header, buffers
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number_or_none(value: float) -> float | None:
+    """A float for strict JSON: ``None`` for NaN / infinity (read back as NaN)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _float(value: Any, index: int, what: str) -> float:
+    if value is None:
+        return math.nan
+    if not _is_number(value):
+        raise _refuse(index, f"{what} must be a number, got {value!r}")
+    return float(value)
+
+
+def _get(header: Mapping[str, Any], key: str, kinds: Any, index: int, *,
+         optional: bool = False) -> Any:
+    value = header.get(key)
+    if value is None and optional:
+        return None
+    ok = (_is_int(value) if kinds is int else _is_number(value) if kinds is float
+          else isinstance(value, kinds))
+    if not ok:
+        raise _refuse(index, f"{key!r} must be {getattr(kinds, '__name__', kinds)}"
+                             f"{' or null' if optional else ''}, got {value!r}")
+    return value
+
+
+def _dtype_json(dtype: np.dtype) -> Any:
+    """A dtype as JSON: its ``str`` for a plain one, its field list for a structured one."""
+    if dtype.names is None:
+        return dtype.str
+    return [[name, dtype.fields[name][0].str, dtype.fields[name][1]] for name in dtype.names] \
+        + [dtype.itemsize]
+
+
+def _dtype_from(spec: Any, index: int) -> np.dtype:
+    """The dtype of :func:`_dtype_json` (plain numbers and bytes only: no object fields)."""
+    try:
+        if isinstance(spec, str):
+            dtype = np.dtype(spec)
+        elif (isinstance(spec, list) and spec and _is_int(spec[-1])
+              and all(isinstance(f, list) and len(f) == 3 and isinstance(f[0], str)
+                      and isinstance(f[1], str) and _is_int(f[2]) for f in spec[:-1])):
+            dtype = np.dtype({"names": [f[0] for f in spec[:-1]],
+                              "formats": [np.dtype(f[1]) for f in spec[:-1]],
+                              "offsets": [f[2] for f in spec[:-1]], "itemsize": spec[-1]})
+        else:
+            raise TypeError(f"{spec!r}")
+    except (TypeError, ValueError) as exc:
+        raise _refuse(index, f"not a dtype: {exc}") from None
+    plain = [dtype] if dtype.names is None else [dtype.fields[n][0] for n in dtype.names]
+    if dtype.hasobject or any(d.kind not in "biufV" or d.subdtype for d in plain):
+        raise _refuse(index, f"dtype {dtype} is not one of plain numbers")
+    return dtype
+
+
+def _array_spec(array: np.ndarray, buffers: list[Any]) -> dict[str, Any]:
+    """``array`` (C-contiguous) as a spec into ``buffers`` (appended to them, no copy)."""
+    buffers.append(array)
+    return {"buffer": len(buffers) - 1, "dtype": _dtype_json(array.dtype),
+            "shape": list(array.shape)}
+
+
+def _array_from(spec: Any, buffers: list[bytes], index: int) -> np.ndarray:
+    if not isinstance(spec, dict):
+        raise _refuse(index, f"an array spec must be an object, got {spec!r}")
+    k = _get(spec, "buffer", int, index)
+    if not 0 <= k < len(buffers):
+        raise _refuse(index, f"buffer {k} was not sent ({len(buffers)} were)")
+    dtype = _dtype_from(spec.get("dtype"), index)
+    shape = spec.get("shape")
+    if not (isinstance(shape, list) and all(_is_int(n) and n >= 0 for n in shape)):
+        raise _refuse(index, f"'shape' must be a list of sizes, got {shape!r}")
+    if math.prod(shape) * dtype.itemsize != len(buffers[k]):
+        raise _refuse(index, f"buffer {k} holds {len(buffers[k])} bytes, not shape {shape} of "
+                             f"{dtype}")
+    return np.frombuffer(buffers[k], dtype=dtype).reshape(shape)
+
+
+def _encode_batch(payload: Mapping[str, Any]) -> tuple[dict[str, Any], list[Any]]:
+    """A raw batch (:meth:`RerunView._payload`) as a header and its buffers (each stream's
+    bytes joined: one memcpy; the window blocks as they are)."""
+    buffers: list[Any] = []
+    header: dict[str, Any] = {"type": "batch", "finish": bool(payload["finish"]),
+                              "dropped": int(payload["dropped"])}
+    for kind in ("truth", "ft"):
+        pieces, dtype = payload[kind]
+        if pieces:
+            joined = b"".join(pieces)
+            header[kind] = _array_spec(np.frombuffer(joined, dtype=dtype), buffers)
+    pieces, labels = payload["events"]
+    if pieces:
+        from evslip.core import EVENT_DTYPE
+
+        header["events"] = _array_spec(np.frombuffer(b"".join(pieces), dtype=EVENT_DTYPE),
+                                       buffers)
+        if labels is not None:
+            header["labels"] = _array_spec(np.frombuffer(b"".join(labels), dtype=np.int8),
+                                           buffers)
+    header["blocks"] = [{"out": _array_spec(o, buffers), "floats": _array_spec(f, buffers),
+                         "window_us": int(w)} for o, f, w in payload["blocks"]]
+    header["thresholds"] = [[int(r.t_us), *(_number_or_none(getattr(r, name)) for name in
+                                            ("raw", "edge", "corner", "sbias", "floor"))]
+                            for r in payload["thresholds"]]
+    header["commands"] = [[int(t), _number_or_none(f)] for t, f in payload["commands"]]
+    return header, buffers
+
+
+def _decode_batch(header: Mapping[str, Any], buffers: list[bytes],
+                  index: int) -> dict[str, Any]:
+    """The raw batch (as :meth:`RerunView._payload` makes it) of a ``batch`` message."""
+    raw: dict[str, Any] = {"finish": bool(_get(header, "finish", bool, index)),
+                           "dropped": _get(header, "dropped", int, index)}
+    for kind in ("truth", "ft"):
+        if header.get(kind) is not None:
+            a = _array_from(header[kind], buffers, index)
+            raw[kind] = ([a.tobytes()], a.dtype)
+    if header.get("events") is not None:
+        ev = _array_from(header["events"], buffers, index)
+        from evslip.core import EVENT_DTYPE
+
+        if ev.dtype != EVENT_DTYPE or ev.ndim != 1:
+            raise _refuse(index, f"events must be a 1-d array of {EVENT_DTYPE}")
+        labels = None
+        if header.get("labels") is not None:
+            labels = _array_from(header["labels"], buffers, index)
+            if labels.shape != ev.shape or labels.dtype != np.int8:
+                raise _refuse(index, "the labels must be int8, one per event")
+        raw["events"] = ([buffers[header["events"]["buffer"]]],
+                         None if labels is None else [labels.tobytes()])
+    blocks = []
+    for block in _get(header, "blocks", list, index):
+        if not isinstance(block, dict):
+            raise _refuse(index, f"a block must be an object, got {block!r}")
+        o = _array_from(block.get("out"), buffers, index)
+        f = _array_from(block.get("floats"), buffers, index)
+        if o.ndim != 2 or f.ndim != 2 or o.shape[1] != f.shape[1] or o.dtype != np.int64 \
+                or f.dtype != np.float64:
+            raise _refuse(index, "a block is an int64 and a float64 2-d array of as many "
+                                 "columns")
+        blocks.append((o, f, _get(block, "window_us", int, index)))
+    raw["blocks"] = blocks
+    thresholds = []
+    for row in _get(header, "thresholds", list, index):
+        if not (isinstance(row, list) and len(row) == 6 and _is_int(row[0])):
+            raise _refuse(index, f"a threshold row is [t_us, raw, edge, corner, sbias, floor], "
+                                 f"got {row!r}")
+        thresholds.append(ThresholdRow(row[0], *(_float(v, index, "a threshold")
+                                                 for v in row[1:])))
+    raw["thresholds"] = thresholds
+    commands = []
+    for row in _get(header, "commands", list, index):
+        if not (isinstance(row, list) and len(row) == 2 and _is_int(row[0])):
+            raise _refuse(index, f"a command is [t_us, force_pct], got {row!r}")
+        commands.append((row[0], _float(row[1], index, "a command's force")))
+    raw["commands"] = commands
+    return raw
+
+
+def _plane_camera(camera: Any) -> PlaneCamera | None:
+    """The simulator's camera (:class:`evslip.sim.camera.PinholeCamera`) or a
+    :class:`PlaneCamera` as a :class:`PlaneCamera` (all the marker's outline needs)."""
+    if camera is None or isinstance(camera, PlaneCamera):
+        return camera
+    cx, cy = camera.principal_point
+    return PlaneCamera(float(camera.mm_per_pixel), float(cx), float(cy))
+
+
+def _init_header(destination: Destination, logger_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``init`` message: the destination and the logger's settings, field by field."""
+    kw = logger_kwargs
+    g, gripper, camera = kw["geometry"], kw.get("gripper"), _plane_camera(kw.get("camera"))
+    return {"type": "init",
+            "destination": {"save": destination.save, "web_url": destination.web_url,
+                            "spawn": bool(destination.spawn), "name": str(destination.name),
+                            "truth": bool(destination.truth)},
+            "logger": {"width": int(g.width), "height": int(g.height),
+                       "window_us": int(kw["window_us"]), "span_us": int(kw["span_us"]),
+                       "origin_us": None if kw.get("origin_us") is None else int(kw["origin_us"]),
+                       "gripper": None if gripper is None else
+                       {f.name: float(getattr(gripper, f.name))
+                        for f in dataclasses.fields(gripper)},
+                       "camera": None if camera is None else
+                       {"mm_per_pixel": camera.mm_per_pixel, "cx": camera.cx, "cy": camera.cy},
+                       "marker_size_mm": None if kw.get("marker_size_mm") is None
+                       else float(kw["marker_size_mm"])}}
+
+
+def _read_init(header: Mapping[str, Any], index: int = 0) -> tuple[Destination, dict]:
+    """The destination and the logger's keyword arguments of an ``init`` message."""
+    if header.get("type") != "init":
+        raise _refuse(index, f"the first message must be 'init', got {header.get('type')!r}")
+    d = _get(header, "destination", dict, index)
+    lg = _get(header, "logger", dict, index)
+    destination = Destination(save=_get(d, "save", str, index, optional=True),
+                              web_url=_get(d, "web_url", str, index, optional=True),
+                              spawn=_get(d, "spawn", bool, index),
+                              name=_get(d, "name", str, index), truth=_get(d, "truth", bool, index))
+    gripper = _get(lg, "gripper", dict, index, optional=True)
+    if gripper is not None:
+        from evslip.sim.gripper import GripperParams
+
+        try:
+            gripper = GripperParams(**{str(k): _float(v, index, k) for k, v in gripper.items()})
+        except (TypeError, ConfigError) as exc:
+            raise _refuse(index, f"gripper: {exc}") from None
+    camera = _get(lg, "camera", dict, index, optional=True)
+    if camera is not None:
+        camera = PlaneCamera(*(_get(camera, k, float, index) for k in ("mm_per_pixel", "cx", "cy")))
+    width, height = _get(lg, "width", int, index), _get(lg, "height", int, index)
+    try:
+        geometry = SensorGeometry(width, height)
+    except ValueError as exc:
+        raise _refuse(index, str(exc)) from None
+    marker = _get(lg, "marker_size_mm", float, index, optional=True)
+    return destination, dict(geometry=geometry, window_us=_get(lg, "window_us", int, index),
+                             span_us=_get(lg, "span_us", int, index),
+                             origin_us=_get(lg, "origin_us", int, index, optional=True),
+                             gripper=gripper, camera=camera,
+                             marker_size_mm=None if marker is None else float(marker))
+
+
+def _view_process(conn: Any) -> int:
+    """The view process (``python -m evslip.viz.view_process``): reads the ``init`` message,
+    opens the destination and answers ``ready`` (its error or null), then applies every
+    ``batch`` until ``end`` and answers ``done``. After an error in applying a batch it keeps
+    reading (and discards) so the sender never blocks on a full pipe; a malformed message
+    ends it (answered ``done`` with the refusal: the stream cannot be trusted past it).
+    Returns the exit code (0: no error)."""
     error = None
-    rec = None
+    rec = lg = None
+    index = 0
+    try:
+        header, _ = _recv_message(conn, index)
+        destination, logger_kwargs = _read_init(header, index)
+    except EventFormatError as exc:
+        _answer(conn, "ready", str(exc))
+        return 1
+    except (EOFError, OSError):
+        return 1
     try:
         rec = destination.open()
         lg = _Logger(rec, **logger_kwargs)
     except BaseException as exc:
         error = repr(exc)
-    conn.send(("ready", error))
-    import pickle
-
+    _answer(conn, "ready", error)
+    if error is not None:
+        return 1
     while True:
+        index += 1
         try:
-            data = conn.recv_bytes()
+            header, buffers = _recv_message(conn, index)
+            kind = header["type"]
+            if kind == "end":
+                break
+            if kind != "batch":
+                raise _refuse(index, f"a {kind!r} message where a batch or the end was due")
+            raw = _decode_batch(header, buffers, index) if error is None else None
+        except EventFormatError as exc:
+            error = error or str(exc)
+            break
         except (EOFError, OSError):  # the loop's process is gone: end
-            data = b""
-        if not data:
             break
-        try:
-            raw = pickle.loads(data)
-            bulk = [conn.recv_bytes() for _ in range(raw.pop("n_raw", 0))]
-        except (EOFError, OSError):
-            break
-        if bulk:  # the event bytes (and the label bytes), as one piece each
-            raw["events"] = ([bulk[0]], [bulk[1]] if len(bulk) > 1 else None)
-        if error is None:
+        if raw is not None:
             try:
                 _apply(raw, lg)
             except BaseException as exc:
                 error = repr(exc)
-    if rec is not None:
-        try:
-            rec.flush()
-            rec.disconnect()
-        except BaseException as exc:
-            error = error or repr(exc)
     try:
-        conn.send(("done", error))
+        rec.flush()
+        rec.disconnect()
+    except BaseException as exc:
+        error = error or repr(exc)
+    _answer(conn, "done", error)
+    return 0 if error is None else 1
+
+
+def _answer(conn: Any, kind: str, error: str | None) -> None:
+    try:
+        _send_message(conn, {"type": kind, "error": error})
     except (EOFError, OSError):
         pass
+
+
+def _read_answer(conn: Any, kind: str) -> str | None:
+    """The error (or ``None``) of the view process's ``kind`` answer."""
+    header, _ = _recv_message(conn, 0)
+    if header.get("type") != kind:
+        raise _refuse(0, f"the view process answered {header.get('type')!r}, not {kind!r}")
+    error = header.get("error")
+    return None if error is None else str(error)
 
 
 #: The interpreter's switch interval while a threaded view runs (CPython's default: 5 ms), the
@@ -769,8 +1090,8 @@ class RerunView:
     target:
         A :class:`Destination`: the Rerun calls then run in a view process of their own (the
         default for a live run: the loop's interpreter never waits for them), fed by a sender
-        thread that only batches and pickles. Or a Rerun recording stream
-        (:func:`open_recording`): the calls run in a thread of this process.
+        thread that only batches (a JSON header and raw buffers, no pickle). Or a Rerun
+        recording stream (:func:`open_recording`): the calls run in a thread of this process.
     geometry:
         Sensor size (the event image).
     window_us:
@@ -876,7 +1197,6 @@ class RerunView:
     def _start_process(self, timeout_s: float) -> None:
         """``python -m evslip.viz.view_process`` on a socket pair (see that module for why not
         :mod:`multiprocessing`); returns once it has opened its destination."""
-        import pickle
         import socket as socket_module
         from multiprocessing.connection import Connection
 
@@ -891,11 +1211,11 @@ class RerunView:
             theirs.close()
         self._conn = Connection(ours.detach())
         try:
-            self._conn.send_bytes(pickle.dumps((self.destination, self._logger_kwargs)))
+            _send_message(self._conn, _init_header(self.destination, self._logger_kwargs))
             if not self._conn.poll(timeout_s):
                 raise ConfigError(f"the view process did not start within {timeout_s:g} s")
-            _, error = self._conn.recv()
-        except (EOFError, OSError) as exc:
+            error = _read_answer(self._conn, "ready")
+        except (EOFError, OSError, EventFormatError) as exc:
             self._process.kill()
             raise ConfigError(f"the view process ended at its start ({exc!r}); its errors are "
                               "on stderr") from None
@@ -933,7 +1253,7 @@ class RerunView:
     def step(self, result: Any) -> None:
         """A :class:`~evslip.runtime.pipeline.StepResult` (see the module docstring: its
         columns stay valid, so only their range is queued)."""
-        a, b = result._a, result._b
+        block, floats, a, b = result.columns()
         special = result.thresholds or result.commands or result.stage_changes
         if a == b and not special:
             return
@@ -941,9 +1261,9 @@ class RerunView:
         if len(q) >= self.queue_size:
             self.dropped["windows"] += 1
             return
-        if result._out is not self._block:
-            self._block = result._out
-            q.append((result._out, result._floats, result.window_us))
+        if block is not self._block:
+            self._block = block
+            q.append((block, floats, result.window_us))
         q.append(result if special else (a << 32) | b)
         if not self.threaded:
             self._now()
@@ -1025,7 +1345,7 @@ class RerunView:
             if isinstance(item, int):
                 a, b = item >> 32, item & 0xFFFFFFFF
             else:  # a StepResult with thresholds / commands / stage changes
-                a, b = item._a, item._b
+                a, b = item.columns()[2:]
                 if item.thresholds:
                     ends = [c.t_us for c in item.stage_changes if c.previous == Stage.SAMPLING]
                     thresholds += _threshold_rows(item.thresholds, int(ends[-1]) if ends
@@ -1043,22 +1363,12 @@ class RerunView:
 
     def _send(self, payload: dict[str, Any]) -> None:
         if self.in_process:
-            import pickle
-
-            # The bulk (the event and label bytes) goes raw, after a small pickled header:
-            # pickling it would hold the interpreter for one long C call (0.2-0.7 ms per
-            # batch, measured), a join is one memcpy; the writes release the interpreter.
-            pieces, labels = payload["events"]
-            head = dict(payload, events=None, n_raw=(0 if not pieces else
-                                                     1 if labels is None else 2))
-            data = pickle.dumps(head, protocol=5)
-            _yield()
-            self._conn.send_bytes(data)
-            if pieces:
-                for raw in (pieces, labels) if labels is not None else (pieces,):
-                    joined = b"".join(raw)
-                    _yield()
-                    self._conn.send_bytes(joined)
+            # A small JSON header, then the bulk raw (the event, label, F/T and truth bytes,
+            # the window columns): no pickle (the view process runs nothing it is sent), and
+            # pickling the bulk held the interpreter for one long C call (0.2-0.7 ms per
+            # batch, measured); a join is one memcpy, the writes release the interpreter.
+            header, buffers = _encode_batch(payload)
+            _send_message(self._conn, header, buffers, pause=_yield)
         else:
             _apply(payload, self.logger)
 
@@ -1092,14 +1402,19 @@ class RerunView:
                     _apply(self._payload(finish=True), self.logger)
             if self._process is not None:
                 try:
-                    self._conn.send_bytes(b"")
+                    _send_message(self._conn, {"type": "end"})
+                except (OSError, EOFError) as exc:  # it ended: its answer may still be there
+                    self.error = self.error or exc
+                try:
                     if self._conn.poll(timeout_s):
-                        _, error = self._conn.recv()
-                        if error is not None and self.error is None:
+                        error = _read_answer(self._conn, "done")
+                        # (its error is the cause of a broken pipe on this side)
+                        if error is not None and (self.error is None
+                                                  or isinstance(self.error, OSError)):
                             self.error = error
                     elif self.error is None:
                         self.error = f"the view process did not finish within {timeout_s:g} s"
-                except (OSError, EOFError) as exc:
+                except (OSError, EOFError, EventFormatError) as exc:
                     self.error = self.error or exc
                 try:
                     self._process.wait(timeout_s)

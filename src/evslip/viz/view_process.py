@@ -3,14 +3,15 @@ evslip.viz.view_process FD [--normal-priority]``.
 
 Started with :func:`subprocess.Popen` and a socket pair (not :mod:`multiprocessing`, whose
 spawned children import the parent's main module: a script without an ``if __name__ ==
-"__main__"`` guard would run again in them). ``FD`` is the child's end of the socket; the first
-message (pickled) is ``(destination, logger_kwargs)``, then batches follow (see
-:func:`evslip.viz.rerun_view._view_process`).
+"__main__"`` guard would run again in them). ``FD`` is the child's end of the socket. Every
+message is a strict-JSON header followed by raw byte buffers (their lengths in the header):
+``init`` (the destination and the logger's settings, field by field), then ``batch`` messages,
+then ``end`` (see :func:`evslip.viz.rerun_view._view_process`). Nothing is unpickled or
+evaluated: a message that is not such a header is refused and the process ends, exit code 1.
 """
 
 from __future__ import annotations
 
-import pickle
 import sys
 from multiprocessing.connection import Connection
 
@@ -37,14 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     if "--normal-priority" not in argv[1:]:
         lowest_priority()  # (before Rerun is imported: its threads inherit the policy)
     conn = Connection(int(argv[0]))
-    try:
-        destination, logger_kwargs = pickle.loads(conn.recv_bytes())
-    except (EOFError, OSError):
-        return 1
     from evslip.viz.rerun_view import _view_process
 
-    _view_process(conn, destination, logger_kwargs)
-    return 0
+    return _view_process(conn)
 
 
 if __name__ == "__main__":
