@@ -25,6 +25,7 @@ task's origin), and ``window``, the window index, on the per-window series.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -36,7 +37,6 @@ import threading
 import time
 from collections import deque
 from collections.abc import Iterable, Mapping
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any

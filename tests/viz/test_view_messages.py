@@ -1,0 +1,145 @@
+"""The view process's messages: a strict-JSON header and raw buffers, never a pickle.
+
+A real view process (``python -m evslip.viz.view_process``) on a real socket pair is sent a
+pickle that would create a file if it were unpickled, and malformed batches: it refuses each
+with an error naming the message, runs nothing (the file is never created) and exits 1. A
+well-formed batch round-trips exactly (the encoder against the decoder, no process)."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import pickle
+import socket
+import subprocess
+import sys
+from multiprocessing.connection import Connection
+
+import numpy as np
+import pytest
+
+from evslip.core import EVENT_DTYPE, SensorGeometry
+from evslip.errors import EventFormatError
+
+pytest.importorskip("rerun")
+
+from evslip.viz import rerun_view as rv  # noqa: E402
+
+GEOM = SensorGeometry(24, 18)
+
+
+class _Touch:
+    """Unpickling this creates ``path`` (what a pickle-reading view process would run)."""
+
+    def __init__(self, path: pathlib.Path) -> None:
+        self.path = path
+
+    def __reduce__(self):
+        return (pathlib.Path.touch, (self.path,))
+
+
+def _start():
+    ours, theirs = socket.socketpair()
+    process = subprocess.Popen([sys.executable, "-m", "evslip.viz.view_process",
+                                str(theirs.fileno()), "--normal-priority"],
+                               pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE)
+    theirs.close()
+    return process, Connection(ours.detach())
+
+
+def _answer(conn: Connection) -> dict:
+    assert conn.poll(60), "the view process did not answer"
+    return json.loads(conn.recv_bytes().decode("utf-8"))
+
+
+def test_a_pickle_is_refused_not_run(tmp_path):
+    marker = tmp_path / "ran"
+    process, conn = _start()
+    try:
+        conn.send_bytes(pickle.dumps(_Touch(marker)))
+        answer = _answer(conn)
+        assert process.wait(60) == 1
+    finally:
+        conn.close()
+    assert answer["type"] == "ready"
+    assert answer["error"].startswith("message 0: malformed view message: not a JSON header")
+    assert not marker.exists()
+
+
+def _init(tmp_path) -> dict:
+    kwargs = dict(geometry=GEOM, window_us=500, span_us=20_000, origin_us=None, gripper=None,
+                  camera=None, marker_size_mm=None)
+    return rv._init_header(rv.Destination(save=str(tmp_path / "v.rrd")), kwargs)
+
+
+@pytest.mark.parametrize("bad,reason", [
+    (lambda marker: pickle.dumps(_Touch(marker)), "not a JSON header"),
+    (lambda marker: b'{"type": "batch", "buffers": [NaN]}', "not a JSON header"),
+    (lambda marker: b'{"type": "exec", "buffers": []}', "not an object with a type"),
+    (lambda marker: b'{"type": "batch", "buffers": [4]}', "buffer 0 holds 3 bytes"),
+    (lambda marker: json.dumps({
+        "type": "batch", "buffers": [3], "finish": False, "dropped": 0, "blocks": [],
+        "thresholds": [], "commands": [],
+        "ft": {"buffer": 0, "dtype": "|O", "shape": [3]}}).encode(), "not one of plain numbers"),
+], ids=["pickle", "nan", "type", "length", "object-dtype"])
+def test_a_malformed_batch_ends_the_view_with_a_clear_error(tmp_path, bad, reason):
+    marker = tmp_path / "ran"
+    process, conn = _start()
+    try:
+        rv._send_message(conn, _init(tmp_path))
+        assert _answer(conn) == {"type": "ready", "error": None, "buffers": []}
+        conn.send_bytes(bad(marker))
+        conn.send_bytes(b"abc")  # (a buffer, for the headers that announce one)
+        answer = _answer(conn)
+        assert process.wait(60) == 1
+    finally:
+        conn.close()
+    assert answer["type"] == "done"
+    assert answer["error"].startswith("message 1: malformed view message: ")
+    assert reason in answer["error"]
+    assert not marker.exists()
+
+
+def test_read_answer_refuses_a_pickled_answer():
+    a, b = socket.socketpair()
+    ours, theirs = Connection(a.detach()), Connection(b.detach())
+    theirs.send(("done", None))  # multiprocessing's pickled send
+    with pytest.raises(EventFormatError, match="not a JSON header"):
+        rv._read_answer(ours, "done")
+    ours.close()
+    theirs.close()
+
+
+def test_a_batch_round_trips_through_its_header_and_buffers():
+    """What the sender encodes, the view process decodes to the same batch: events, labels,
+    F/T rows (a structured dtype), window blocks, thresholds (NaN as null) and commands."""
+    from evslip.io.rosbag import WRENCH_DTYPE
+
+    rng = np.random.default_rng(7)
+    ev = np.zeros(50, dtype=EVENT_DTYPE)
+    ev["t"] = np.sort(rng.integers(0, 10_000, 50))
+    ev["x"], ev["y"] = rng.integers(0, 24, 50), rng.integers(0, 18, 50)
+    lab = rng.integers(0, 3, 50).astype(np.int8)
+    ft = np.zeros(4, dtype=WRENCH_DTYPE)
+    ft["t"] = [1, 2, 3, 4]
+    ft["fx"] = rng.normal(size=4)
+    out = rng.integers(0, 1000, (12, 5)).astype(np.int64)
+    floats = rng.normal(size=(3, 5))
+    payload = {"truth": ([], None), "ft": ([ft[:2].tobytes(), ft[2:].tobytes()], ft.dtype),
+               "events": ([ev.tobytes()], [lab.tobytes()]), "blocks": [(out, floats, 500)],
+               "thresholds": [rv.ThresholdRow(1000, 3.0, 1.0, float("nan"), 0.1, 1.0)],
+               "commands": [(1500, 42.5)], "finish": True, "dropped": 3}
+    header, buffers = rv._encode_batch(payload)
+    wire = json.loads(json.dumps({**header, "buffers": [memoryview(b).nbytes for b in buffers]},
+                                 allow_nan=False))
+    raw = rv._decode_batch(wire, [memoryview(b).cast("B").tobytes() for b in buffers], 1)
+    cooked = rv._cook(raw)
+    assert np.array_equal(cooked["events"][0], ev) and np.array_equal(cooked["events"][1], lab)
+    assert np.array_equal(cooked["ft"], ft)
+    (o, f, w), = raw["blocks"]
+    assert np.array_equal(o, out) and np.array_equal(f, floats) and w == 500
+    (th,) = raw["thresholds"]
+    assert (th.t_us, th.raw, th.edge, th.sbias, th.floor) == (1000, 3.0, 1.0, 0.1, 1.0)
+    assert np.isnan(th.corner)
+    assert raw["commands"] == [(1500, 42.5)] and raw["finish"] and raw["dropped"] == 3
