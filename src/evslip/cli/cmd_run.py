@@ -140,18 +140,12 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
                         feature_threads=threads)
     viewer = None
     if view_native or view_save or view_web:
-        from evslip.cli.cmd_view import open_view, web_url_message
-        from evslip.viz.rerun_view import view_run
+        from evslip.viz.rerun_view import start_view, web_viewer_message
 
-        destination, viewer = open_view(view_save, view_web, truth=is_sim, name=source)
-        try:
-            pipeline = view_run(pipeline, src, destination, span_ms=view_span_ms)
-        except BaseException:
-            if viewer is not None:
-                viewer.stop()
-            raise
+        pipeline, viewer = start_view(pipeline, src, save=view_save, web=view_web, name=source,
+                                      span_ms=view_span_ms)
         if viewer is not None:
-            click.echo(web_url_message(viewer), err=True)
+            click.echo(web_viewer_message(viewer), err=True)
     pipeline.warmup()
     tty = sys.stderr.isatty()
     if not quiet:
@@ -195,11 +189,9 @@ def run(source, speed, task_path, gripper, gripper_topic, baxter_side, baxter_id
                    f"{_last_stage_before_done(pipeline)}): nothing was monitored; shorten "
                    "--sampling-s / --grasp-s or give a longer recording", err=True)
     if viewer is not None or view_save or view_native:
-        v = pipeline.view_report or {}
-        dropped = sum((v.get("dropped") or {}).values())
-        click.echo(f"view: {dropped} item(s) dropped" + (f" ({v['dropped']})" if dropped else "")
-                   + (f"; the view failed: {v['error']}" if v.get("error") else "")
-                   + (f"; saved to {view_save}" if view_save else ""), err=True)
+        from evslip.viz.rerun_view import view_report_text
+
+        click.echo(view_report_text(pipeline.view_report, view_save), err=True)
     if report.status == "interrupted":
         if viewer is not None:
             viewer.stop()

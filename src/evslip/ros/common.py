@@ -8,8 +8,9 @@ messages from their serialized bytes (:class:`EventDecoder`: ``dvs_msgs/EventArr
 ``event_camera_msgs/EventPacket`` in ``evt3``, ``libcaer_cmp``, ``libcaer``, decoder state kept
 from message to message), the end-to-end latency (:class:`ArrivalClock`: from the arrival of the
 message that completes a window to the publication of that window's decision) and what is
-published per window (:data:`WINDOW_FIELDS`). A node only supplies a :class:`Outputs` (how to
-publish) and calls :meth:`SessionHost.put_events` from its subscription callbacks.
+published per window (:data:`WINDOW_FIELDS`) and the live Rerun view (:class:`NodeView`, the
+``view`` parameter). A node only supplies a :class:`Outputs` (how to publish) and calls
+:meth:`SessionHost.put_events` from its subscription callbacks.
 
 Nothing here imports rospy or rclpy.
 """
@@ -82,6 +83,8 @@ PARAMS: tuple[Param, ...] = (
     Param("width", int, 0, "sensor width (0: from the first event message)"),
     Param("height", int, 0, "sensor height (0: from the first event message)"),
     Param("log", str, "", "run-log path (HDF5; '' = none)"),
+    Param("view", str, "", "live Rerun view (the [view] extra): '' none, 'web' (the web viewer "
+          "on 127.0.0.1; its address is logged), 'native' (needs a display) or an .rrd path"),
     Param("stall_timeout_s", float, 0.05, "silence after which windows are closed by the wall "
           "clock (s)"),
     Param("retries", int, 2, "immediate re-sends of a failed gripper command"),
@@ -177,6 +180,85 @@ def check_feature_threads(value: Any, task: stages.TaskScript) -> int:
         raise ConfigError("feature_threads 2 is for the harris detector of a feature approach "
                           f"(approach {task.approach!r}, detector {task.detector!r})")
     return int(value)
+
+
+# --------------------------------------------------------------------------- the live view
+def parse_view(spec: str) -> tuple[str | None, bool, bool]:
+    """The ``view`` parameter as ``(save, web, native)``; ``(None, False, False)``: no view.
+
+    An .rrd path must end in ``.rrd`` (so a typo of 'web' is an error, not a file) in a folder
+    that exists.
+
+    >>> parse_view("web"), parse_view("")
+    ((None, True, False), (None, False, False))
+    """
+    import os
+
+    spec = (spec or "").strip()
+    if spec == "":
+        return None, False, False
+    if spec == "web":
+        return None, True, False
+    if spec == "native":
+        return None, False, True
+    if spec.endswith(".rrd"):
+        folder = os.path.dirname(os.path.abspath(spec))
+        if not os.path.isdir(folder):
+            raise ConfigError(f"view: the folder of {spec!r} does not exist")
+        return spec, False, False
+    raise ConfigError(f"view must be '' (none), 'web', 'native' or an .rrd path, got {spec!r}")
+
+
+class NodeView:
+    """A node's live Rerun view (the ``view`` parameter): the ``wrap_pipeline`` of
+    :class:`SessionHost`.
+
+    Called with the session's pipeline and source, it starts the view
+    (:func:`evslip.viz.rerun_view.start_view`, as ``evslip run --view`` does: the view
+    process, and the web viewer for 'web') and returns the pipeline that feeds it. The view
+    never delays a window (it drops, counted) and a failing view never stops the node: its
+    error is logged when the session ends. :meth:`close` (the host calls it when the session
+    ends) logs the view's report and stops the web viewer.
+    """
+
+    def __init__(self, spec: str, *, name: str = "evslip",
+                 log_info: Callable[[str], None] = print,
+                 log_error: Callable[[str], None] = print, span_ms: float = 20.0) -> None:
+        self.save, self.web, self.native = parse_view(spec)
+        self.name = name
+        self.log_info, self.log_error = log_info, log_error
+        self.span_ms = float(span_ms)
+        self.viewer: Any = None
+        self.watched: Any = None
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.save or self.web or self.native)
+
+    def __call__(self, pipeline: Pipeline, source: QueueSource) -> Any:
+        from evslip.viz import rerun_view as rv
+
+        self.watched, self.viewer = rv.start_view(pipeline, source, save=self.save,
+                                                  web=self.web, name=self.name,
+                                                  span_ms=self.span_ms)
+        if self.viewer is not None:
+            self.log_info(f"evslip: {rv.web_viewer_message(self.viewer)}")
+        return self.watched
+
+    def close(self) -> dict | None:
+        """The view's report (``None`` if it never started); the web viewer stopped."""
+        from evslip.viz import rerun_view as rv
+
+        report = None
+        if self.watched is not None:
+            report = self.watched.view_report
+            if report is None:  # (the pipeline was not closed: close the view alone)
+                report = self.watched.view.close()
+            text = f"evslip: {rv.view_report_text(report, self.save)}"
+            (self.log_error if report.get("error") else self.log_info)(text)
+        if self.viewer is not None:
+            self.viewer.stop()
+        return report
 
 
 # --------------------------------------------------------------------------- event messages
@@ -415,14 +497,21 @@ class SessionHost:
         Written to the run log (``{"format": "ros2-topic", "topic": ...}``).
     log_error:
         ``log_error(text)`` for the node's logger (throttled by the node if it likes).
+    wrap_pipeline:
+        ``wrap_pipeline(pipeline, source)`` returns the pipeline the session runs (e.g. a
+        :class:`NodeView`: the live view), called once the source exists, before the session
+        starts. If it raises, the error is logged and the session runs the pipeline as it is;
+        its ``close()``, if it has one, is called when the session ends (:meth:`stop`).
     """
 
     def __init__(self, task: stages.TaskScript, sink: Any, outputs: Outputs,
                  decoder: EventDecoder, *, source_meta: dict, log_path: str = "",
                  stall_timeout_s: float = 0.05, retries: int = 2, feature_threads: int = 1,
                  geometry: SensorGeometry | None = None, latency_every: int = 2000,
-                 log_error: Callable[[str], None] = print) -> None:
+                 log_error: Callable[[str], None] = print,
+                 wrap_pipeline: Callable[[Pipeline, QueueSource], Any] | None = None) -> None:
         self.task = task
+        self.wrap_pipeline = wrap_pipeline
         self.sink = sink
         self.out = outputs
         self.decoder = decoder
@@ -475,6 +564,12 @@ class SessionHost:
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         source = QueueSource(geometry, stall_timeout_s=self.stall_timeout_s,
                              metadata=self.source_meta)
+        if self.wrap_pipeline is not None:
+            try:
+                pipeline = self.wrap_pipeline(pipeline, source)
+            except Exception as exc:  # (the view's): the node runs without it
+                self.log_error(f"the view could not start, the node runs without it: "
+                               f"{type(exc).__name__}: {exc}")
         if self._pending_sampling:
             pipeline.trigger("SAMPLING")
         self.session = LiveSession(pipeline, source, on_step=self._on_step,
@@ -641,12 +736,20 @@ class SessionHost:
             if self._stopped:
                 return self.summary
             self._stopped = True
-        if self.session is not None:
-            self.summary = self.session.stop()
-            try:
-                self.publish_latency()
-            except Exception:
-                pass
-        else:
-            self.sink.close()
+        try:
+            if self.session is not None:
+                self.summary = self.session.stop()
+                try:
+                    self.publish_latency()
+                except Exception:
+                    pass
+            else:
+                self.sink.close()
+        finally:
+            close = getattr(self.wrap_pipeline, "close", None)
+            if close is not None:
+                try:
+                    close()
+                except Exception as exc:
+                    self.log_error(f"closing the view failed: {type(exc).__name__}: {exc}")
         return self.summary

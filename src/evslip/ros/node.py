@@ -23,7 +23,9 @@ Services (``std_srvs/Trigger``)
     ``~start_sampling`` (also before the first event), ``~grasp``, ``~start_monitoring``,
     ``~recalibrate``, ``~stop``.
 Parameters (private)
-    :data:`evslip.ros.common.PARAMS` (``evslip-ros --help`` lists them, no master needed).
+    :data:`evslip.ros.common.PARAMS` (``evslip-ros --help`` lists them, no master needed);
+    ``~view``: the live Rerun view of ``evslip run --view`` ('web', 'native' or an .rrd path,
+    :class:`evslip.ros.common.NodeView`), closed when the session ends.
 
 Run it with the venv's Python (``evslip-ros``, or ``python -m evslip.ros.node``): it appends
 Debian's ``/usr/lib/python3/dist-packages`` to ``sys.path`` to find rospy (see
@@ -168,6 +170,8 @@ class SlipNode:
                                     side=value["baxter_side"],
                                     hardware_id=None if hw < 0 else hw)
         self.outputs = _Outputs(rospy)
+        self.view = common.NodeView(value["view"], name=f"evslip-ros {self.events_topic}",
+                                    log_info=rospy.loginfo, log_error=rospy.logerr)
         trigger = trigger_service_class()
         self._trigger_cls = trigger
         self.host = common.SessionHost(
@@ -177,7 +181,8 @@ class SlipNode:
             log_path=value["log"], stall_timeout_s=float(value["stall_timeout_s"]),
             retries=int(value["retries"]), feature_threads=value["feature_threads"],
             geometry=geometry, latency_every=int(value["latency_every"]),
-            log_error=lambda text: rospy.logerr_throttle(1.0, f"evslip: {text}"))
+            log_error=lambda text: rospy.logerr_throttle(1.0, f"evslip: {text}"),
+            wrap_pipeline=self.view if self.view.enabled else None)
         self._services = [
             rospy.Service("~start_sampling", trigger, lambda r: self._call("SAMPLING")),
             rospy.Service("~grasp", trigger, lambda r: self._call("GRASPING")),

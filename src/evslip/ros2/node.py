@@ -25,6 +25,9 @@ Gripper (``gripper``)
     (``control_msgs/action/GripperCommand``, generated).
 Services (``std_srvs/srv/Trigger``)
     ``~/start_sampling``, ``~/grasp``, ``~/start_monitoring``, ``~/recalibrate``, ``~/stop``.
+View (``view``)
+    the live Rerun view of ``evslip run --view`` (:class:`evslip.ros.common.NodeView`): 'web',
+    'native' or an .rrd path; closed (and its report logged) when the session ends.
 """
 
 from __future__ import annotations
@@ -293,6 +296,8 @@ class SlipNode2:
         self._last_error = 0.0
         self.topic = values["events_topic"]
         decoder = common.EventDecoder(kind, 2)
+        self.view = common.NodeView(values["view"], name=f"evslip-ros2 {self.topic}",
+                                    log_info=log.info, log_error=log.error)
         self.host = common.SessionHost(
             task, self.sink, self.outputs, decoder,
             source_meta={"format": "ros2-topic", "topic": self.topic,
@@ -300,7 +305,7 @@ class SlipNode2:
             log_path=values["log"], stall_timeout_s=values["stall_timeout_s"],
             retries=values["retries"], feature_threads=values["feature_threads"],
             geometry=geometry, latency_every=values["latency_every"],
-            log_error=self._error)
+            log_error=self._error, wrap_pipeline=self.view if self.view.enabled else None)
         self._trigger = Trigger
         self.services = [
             node.create_service(Trigger, f"~/{name}", self._service(what))

@@ -1559,6 +1559,63 @@ def view_run(pipeline: Any, source: Any, target: Any, *, span_ms: float = 20.0,
     return watch(pipeline, view)
 
 
+def open_destination(*, save: str | os.PathLike[str] | None = None, web: bool = False,
+                     name: str = "evslip", truth: bool = False
+                     ) -> tuple[Destination, WebViewer | None]:
+    """The :class:`Destination` of a live view and the :class:`WebViewer` it needs (started
+    and ready; ``None`` without ``web``): an .rrd file (``save``), the web viewer, or, with
+    neither, the native viewer (spawned by the view process; needs a display)."""
+    viewer = None
+    if web:
+        viewer = WebViewer()
+        try:
+            viewer.wait_ready()
+        except BaseException:
+            viewer.stop()
+            raise
+    destination = Destination(save=None if save is None else os.fspath(save),
+                              web_url=None if viewer is None else viewer.grpc_url,
+                              spawn=not (save or web), name=name, truth=truth)
+    return destination, viewer
+
+
+def start_view(pipeline: Any, source: Any, *, save: str | os.PathLike[str] | None = None,
+               web: bool = False, name: str = "evslip", span_ms: float = 20.0
+               ) -> tuple[ViewedPipeline, WebViewer | None]:
+    """:func:`open_destination` then :func:`view_run` (``evslip run --view``, the ROS nodes'
+    ``view`` parameter): the :class:`ViewedPipeline` to run and the web viewer (``None``
+    unless ``web``; the caller stops it). The view process has opened its destination when
+    this returns; if it cannot, the web viewer is stopped and the error raised."""
+    truth = getattr(source, "simulation", None) is not None
+    destination, viewer = open_destination(save=save, web=web, name=name, truth=truth)
+    try:
+        watched = view_run(pipeline, source, destination, span_ms=span_ms)
+    except BaseException:
+        if viewer is not None:
+            viewer.stop()
+        raise
+    return watched, viewer
+
+
+def web_viewer_message(viewer: WebViewer) -> str:
+    """Where the web viewer is, and the ``ssh -L`` line to reach it from another machine."""
+    return (f"web viewer: {viewer.url}\n(served on 127.0.0.1 only; from another machine use "
+            f"'ssh -L {viewer.web_port}:127.0.0.1:{viewer.web_port} -L {viewer.grpc_port}:"
+            f"127.0.0.1:{viewer.grpc_port} HOST')")
+
+
+def view_report_text(report: Mapping[str, Any] | None,
+                     save: str | os.PathLike[str] | None = None) -> str:
+    """One line on a closed view (:attr:`ViewedPipeline.view_report`): items dropped, its
+    error, the file it saved."""
+    report = report or {}
+    dropped = report.get("dropped") or {}
+    n = sum(dropped.values())
+    return (f"view: {n} item(s) dropped" + (f" ({dict(dropped)})" if n else "")
+            + (f"; the view failed: {report['error']}" if report.get("error") else "")
+            + (f"; saved to {os.fspath(save)}" if save else ""))
+
+
 # -- offline: recordings, run logs, simulator folders ------------------------------------------
 def detection_rows(result: Any) -> np.ndarray:
     """:func:`evslip.detection.pipeline.detect`'s windows as run-log window rows: stage
