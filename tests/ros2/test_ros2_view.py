@@ -8,13 +8,11 @@ A bad ``view`` value stops the node at its start (exit 2, the reason printed).""
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-
 from tests.ros2.test_ros2_node import (
     DATA,
     GRASP_US,

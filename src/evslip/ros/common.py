@@ -213,36 +213,46 @@ class NodeView:
     """A node's live Rerun view (the ``view`` parameter): the ``wrap_pipeline`` of
     :class:`SessionHost`.
 
-    Called with the session's pipeline and source, it starts the view
-    (:func:`evslip.viz.rerun_view.start_view`, as ``evslip run --view`` does: the view
-    process, and the web viewer for 'web') and returns the pipeline that feeds it. The view
-    never delays a window (it drops, counted) and a failing view never stops the node: its
-    error is logged when the session ends. :meth:`close` (the host calls it when the session
-    ends) logs the view's report and stops the web viewer.
+    Made with the node (its thread: the web viewer, for 'web', is started here and logged,
+    because it is bound to the life of the thread that starts it, and the session may start
+    in a ROS 1 callback thread that ends with its connection). Called with the session's
+    pipeline and source, it starts the view process on that destination
+    (:func:`evslip.viz.rerun_view.view_run`, as ``evslip run --view`` does) and returns the
+    pipeline that feeds it. The view never delays a window (it drops, counted) and a failing
+    view never stops the node: its error is logged (at the start, or when the session ends).
+    :meth:`close` (the host calls it when the session ends) logs the view's report and stops
+    the web viewer.
     """
 
     def __init__(self, spec: str, *, name: str = "evslip",
                  log_info: Callable[[str], None] = print,
                  log_error: Callable[[str], None] = print, span_ms: float = 20.0) -> None:
-        self.save, self.web, self.native = parse_view(spec)
+        self.save, web, native = parse_view(spec)
         self.name = name
         self.log_info, self.log_error = log_info, log_error
         self.span_ms = float(span_ms)
         self.viewer: Any = None
         self.watched: Any = None
+        self.destination: Any = None
+        if self.save or web or native:
+            from evslip.viz import rerun_view as rv
+
+            try:
+                self.destination, self.viewer = rv.open_destination(save=self.save, web=web,
+                                                                    name=name)
+            except (EvslipError, OSError) as exc:
+                log_error(f"evslip: the view could not start, the node runs without it: {exc}")
+            if self.viewer is not None:
+                log_info(f"evslip: {rv.web_viewer_message(self.viewer)}")
 
     @property
     def enabled(self) -> bool:
-        return bool(self.save or self.web or self.native)
+        return self.destination is not None
 
     def __call__(self, pipeline: Pipeline, source: QueueSource) -> Any:
         from evslip.viz import rerun_view as rv
 
-        self.watched, self.viewer = rv.start_view(pipeline, source, save=self.save,
-                                                  web=self.web, name=self.name,
-                                                  span_ms=self.span_ms)
-        if self.viewer is not None:
-            self.log_info(f"evslip: {rv.web_viewer_message(self.viewer)}")
+        self.watched = rv.view_run(pipeline, source, self.destination, span_ms=self.span_ms)
         return self.watched
 
     def close(self) -> dict | None:

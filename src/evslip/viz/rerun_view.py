@@ -232,7 +232,9 @@ class WebViewer:
 
 def _die_with_parent() -> None:
     """(In the server's child process, Linux) SIGTERM it when evslip dies, however it dies:
-    a server left behind would hold its ports and the data."""
+    a server left behind would hold its ports and the data. The signal comes when the
+    *thread* that started the server ends: start it from one that lives as long as it should
+    (the main thread; a ROS node's :class:`evslip.ros.common.NodeView` does)."""
     import ctypes
     import signal
 
@@ -1201,12 +1203,18 @@ class RerunView:
         from multiprocessing.connection import Connection
 
         ours, theirs = socket_module.socketpair()
+        # blocking, whatever socket.setdefaulttimeout says (rospy sets one: its sockets are
+        # then non-blocking, and a full socket buffer would raise BlockingIOError)
+        ours.setblocking(True)
+        theirs.setblocking(True)
         try:
             self._process = subprocess.Popen(
                 [sys.executable, "-m", "evslip.viz.view_process", str(theirs.fileno())]
                 + ([] if self.low_priority else ["--normal-priority"]),
-                pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL,
-                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+                pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL)
+            # (no PR_SET_PDEATHSIG: it fires when the *thread* that started the child ends,
+            # e.g. the ROS 1 callback thread of a connection that closes; the view process
+            # ends when its socket closes, however this process ends)
         finally:
             theirs.close()
         self._conn = Connection(ours.detach())

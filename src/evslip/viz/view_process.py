@@ -12,6 +12,7 @@ evaluated: a message that is not such a header is refused and the process ends, 
 
 from __future__ import annotations
 
+import signal
 import sys
 from multiprocessing.connection import Connection
 
@@ -35,6 +36,10 @@ def lowest_priority() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    # Ctrl-C reaches the whole foreground process group: the loop's process then finishes
+    # its run and ends this one (``end``, or its socket closing); dying here first would lose
+    # the last batches.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if "--normal-priority" not in argv[1:]:
         lowest_priority()  # (before Rerun is imported: its threads inherit the policy)
     conn = Connection(int(argv[0]))

@@ -1,0 +1,136 @@
+"""evslip-ros's ``~view`` parameter (the live Rerun view) against a real ROS 1 master.
+
+roscore on a free port, the node with ``_view:=<tmp>/node.rrd`` and a run log (no sensor size:
+the session, and with it the view, starts at the first event message), the shared ROS 1 bag
+``test_events_1.bag`` (EVT3 ``event_camera_msgs/EventPacket``) played as recorded by the
+packet player of ``test_ros1_tools.py``, then SIGINT: the .rrd, read back with Rerun's own
+reader, holds every window of the node's run log (counts, thresholds, stage changes), nothing
+dropped, and the node's output reports the view. A bad ``~view`` stops the node at its start
+(exit 2). Every process is stopped by its PID in ``finally``; skipped without Debian's ROS."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import xmlrpc.client
+
+import numpy as np
+import pytest
+from tests.ros.test_ros1_tools import (
+    BAG,
+    GRASP_US,
+    HERE,
+    REPO,
+    SAMPLING_US,
+    SYSTEM_PYTHON,
+    _free_port,
+    _ros_missing,
+    _stop,
+)
+
+pytestmark = pytest.mark.ros
+
+
+def _roscore(tmp_path):
+    port = _free_port()
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
+               ROS_HOME=str(tmp_path / "ros_home"), ROS_LOG_DIR=str(tmp_path / "ros_log"),
+               PYTHONUNBUFFERED="1")
+    env.pop("ROS_HOSTNAME", None)
+    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    master = xmlrpc.client.ServerProxy(f"http://127.0.0.1:{port}")
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            master.getPid("/evslip_test")
+            return core, env
+        except OSError:
+            if time.monotonic() > deadline or core.poll() is not None:
+                _stop(core)
+                pytest.fail("roscore did not come up within 30 s")
+            time.sleep(0.2)
+
+
+@pytest.fixture
+def ros(tmp_path):
+    reason = _ros_missing()
+    if reason:
+        pytest.skip(reason)
+    core, env = _roscore(tmp_path)
+    try:
+        yield env
+    finally:
+        _stop(core)
+
+
+def test_node_view_rrd_equals_its_run_log(tmp_path, ros):
+    pytest.importorskip("rerun")
+    if not BAG.exists():
+        pytest.skip(f"{BAG} is not there (../shared/data)")
+    from evslip.io import read_events
+    from evslip.runtime.runlog import read_runlog
+    from evslip.runtime.stages import Stage
+    from evslip.viz import rerun_view as rv
+
+    t = read_events(BAG).events["t"]
+    t0, t_last = int(t[0]), int(t[-1])
+    wait_end = t0 + (t_last - t0) // 500 * 500  # the last window the data close
+    rrd, log = tmp_path / "node.rrd", tmp_path / "node_run.h5"
+    node = player = None
+    node_out = open(tmp_path / "node.out", "wb")
+    try:
+        node = subprocess.Popen(
+            [sys.executable, "-m", "evslip.ros.node", "__name:=evslip",
+             "_events_type:=packet", "_events_topic:=/event_camera/events",
+             f"_sampling_us:={SAMPLING_US}", f"_grasp_us:={GRASP_US}", "_min_force_pct:=10.0",
+             "_stall_timeout_s:=60.0", f"_log:={log}", f"_view:={rrd}"],
+            env=ros, cwd=REPO, stdout=node_out, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        player = subprocess.Popen(
+            [SYSTEM_PYTHON, str(HERE / "ros1_packet_player.py"), str(BAG),
+             "/event_camera/events", str(wait_end), str(tmp_path / "player.json"),
+             "--timeout", "90"], env=ros, cwd=tmp_path, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, start_new_session=True)
+        out, _ = player.communicate(timeout=120)
+        assert player.returncode == 0, out.decode(errors="replace") + \
+            (tmp_path / "node.out").read_text()
+        _stop(node, timeout=60)
+        assert node.returncode == 0, (tmp_path / "node.out").read_text()
+    finally:
+        for proc in (player, node):
+            _stop(proc)
+        node_out.close()
+    text = (tmp_path / "node.out").read_text(errors="replace")
+    assert f"view: 0 item(s) dropped; saved to {rrd}" in text, text[-3000:]
+    run = read_runlog(log)
+    w = run.windows
+    mon = w["stage"] == int(Stage.MONITORING)
+    assert w.size > 100 and mon.any() and run.thresholds.size == 1
+    scalars = rv.read_rrd_scalars(rrd)
+    origin = int(w["start_us"][0])  # (the view's origin: the first event, the first window)
+    assert origin == t0
+    for ch in ("raw", "edge", "corner"):
+        times, values = scalars[f"counts/{ch}/count"]
+        assert times.tolist() == (w["end_us"] - origin).tolist(), ch
+        assert values.astype(np.int64).tolist() == w[ch].astype(np.int64).tolist(), ch
+    th = run.thresholds[0]
+    t_on, on = scalars["counts/raw/on"]
+    assert t_on.tolist() == (w["end_us"][mon] - origin).tolist()
+    assert np.allclose(on, max(float(th["raw"]), float(th["floor"])) * (1 + float(th["sbias"])))
+    stage = w["stage"].astype(np.int64)
+    change = np.flatnonzero(np.r_[True, stage[1:] != stage[:-1]])
+    assert rv.read_rrd_states(rrd)["state/stage"] == [
+        (int(w["start_us"][k]) - origin, Stage(int(stage[k])).name) for k in change]
+    assert scalars["view/dropped"][1].max() == 0
+
+
+def test_a_bad_view_value_stops_the_node_at_its_start(tmp_path, ros):
+    out = subprocess.run([sys.executable, "-m", "evslip.ros.node", "__name:=evslip",
+                          f"_view:={tmp_path / 'no_such_folder' / 'v.rrd'}"], env=ros,
+                         cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "view: the folder of" in out.stderr and "does not exist" in out.stderr
