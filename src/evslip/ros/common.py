@@ -392,6 +392,65 @@ class Outputs(Protocol):
     def fault(self, text: str) -> None: ...
 
 
+class StandardOutputs:
+    """The part of :class:`Outputs` both nodes share, on standard types (``std_msgs``,
+    ``geometry_msgs``: the same messages in ROS 1 and ROS 2): slip (Bool), stage (String),
+    grip force (Float64), faults (String), counts and thresholds (Vector3Stamped: x raw,
+    y edge, z corner), latency (Float64MultiArray of :data:`LATENCY_FIELDS`).
+
+    What differs by ROS version is passed in: the message modules (``std_msgs.msg``,
+    ``geometry_msgs.msg`` of that ROS), ``stamp(t_us)`` (a ``rospy.Time`` or a
+    ``builtin_interfaces/Time``) and ``frame_id`` (``None``: left empty). A node's subclass
+    creates the publishers (``p_counts``, ``p_slip``, ``p_stage``, ``p_force``,
+    ``p_thresholds``, ``p_latency``, ``p_faults``) and its ``window``; it may override
+    :meth:`wanted` (ROS 2: no counts message built when nobody listens).
+    """
+
+    def __init__(self, std_msgs: Any, geometry_msgs: Any, stamp: Callable[[int], Any], *,
+                 frame_id: str | None = None) -> None:
+        self.Bool, self.Float64, self.String = std_msgs.Bool, std_msgs.Float64, std_msgs.String
+        self.F64A, self.V3 = std_msgs.Float64MultiArray, geometry_msgs.Vector3Stamped
+        self.stamp = stamp
+        self.frame_id = frame_id
+        m = len(LATENCY_FIELDS)
+        self.latency_layout = std_msgs.MultiArrayLayout(dim=[std_msgs.MultiArrayDimension(
+            label=",".join(LATENCY_FIELDS), size=m, stride=m)])
+
+    def wanted(self, publisher: Any) -> bool:
+        """Whether to build a per-window message for ``publisher`` (default: always)."""
+        return True
+
+    def _vector(self, x: float, y: float, z: float, t_us: int) -> Any:
+        msg = self.V3()
+        msg.header.stamp = self.stamp(t_us)
+        if self.frame_id is not None:
+            msg.header.frame_id = self.frame_id
+        msg.vector.x, msg.vector.y, msg.vector.z = x, y, z
+        return msg
+
+    def counts(self, raw: int, edge: int, corner: int, end_us: int) -> None:
+        if self.wanted(self.p_counts):
+            self.p_counts.publish(self._vector(float(raw), float(edge), float(corner), end_us))
+
+    def slip(self, state: bool) -> None:
+        self.p_slip.publish(self.Bool(data=bool(state)))
+
+    def stage(self, name: str) -> None:
+        self.p_stage.publish(self.String(data=name))
+
+    def force(self, force_pct: float) -> None:
+        self.p_force.publish(self.Float64(data=float(force_pct)))
+
+    def thresholds(self, raw: float, edge: float, corner: float, t_us: int) -> None:
+        self.p_thresholds.publish(self._vector(raw, edge, corner, t_us))
+
+    def latency(self, values: list[float]) -> None:
+        self.p_latency.publish(self.F64A(layout=self.latency_layout, data=values))
+
+    def fault(self, text: str) -> None:
+        self.p_faults.publish(self.String(data=text))
+
+
 class _RunLog(runlog.RunLogWriter):
     """The run log of a node: written by a thread of its own, off the pipeline's thread; its
     summary also gets the transport's figures.

@@ -70,33 +70,30 @@ def wrong_type(msg: Any, expected: str) -> str | None:
     return None if declared in (None, "*", expected) else str(declared)
 
 
-class _Outputs:
-    """:class:`evslip.ros.common.Outputs` with rospy publishers."""
+class _Outputs(common.StandardOutputs):
+    """:class:`evslip.ros.common.Outputs` with rospy publishers (the standard-typed ones in
+    :class:`~evslip.ros.common.StandardOutputs`; ``~window`` also as ``evslip_msgs/SlipWindow``)."""
 
     def __init__(self, rospy: Any) -> None:
-        from geometry_msgs.msg import Vector3Stamped
-        from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension, String
+        import geometry_msgs.msg
+        import std_msgs.msg
 
+        super().__init__(std_msgs.msg, geometry_msgs.msg, self._time)
         self.rospy = rospy
-        self.Bool, self.Float64, self.String = Bool, Float64, String
-        self.F64A, self.V3 = Float64MultiArray, Vector3Stamped
         self._window_cls = message_class("evslip_msgs/SlipWindow")
         n = len(common.WINDOW_FIELDS)
-        self._dims = [MultiArrayDimension(label=",".join(common.WINDOW_FIELDS), size=n,
-                                          stride=n)]
-        m = len(common.LATENCY_FIELDS)
-        self._lat_dims = [MultiArrayDimension(label=",".join(common.LATENCY_FIELDS), size=m,
-                                              stride=m)]
+        self._dims = [std_msgs.msg.MultiArrayDimension(label=",".join(common.WINDOW_FIELDS),
+                                                       size=n, stride=n)]
         pub = rospy.Publisher
         self.p_window = pub("~window", self._window_cls, queue_size=4096)
-        self.p_array = pub("~window_array", Float64MultiArray, queue_size=4096)
-        self.p_counts = pub("~counts", Vector3Stamped, queue_size=4096)
-        self.p_slip = pub("~slip", Bool, queue_size=16, latch=True)
-        self.p_force = pub("~grip_force", Float64, queue_size=16, latch=True)
-        self.p_stage = pub("~stage", String, queue_size=16, latch=True)
-        self.p_thresholds = pub("~thresholds", Vector3Stamped, queue_size=16, latch=True)
-        self.p_latency = pub("~latency", Float64MultiArray, queue_size=16, latch=True)
-        self.p_faults = pub("~faults", String, queue_size=100)
+        self.p_array = pub("~window_array", self.F64A, queue_size=4096)
+        self.p_counts = pub("~counts", self.V3, queue_size=4096)
+        self.p_slip = pub("~slip", self.Bool, queue_size=16, latch=True)
+        self.p_force = pub("~grip_force", self.Float64, queue_size=16, latch=True)
+        self.p_stage = pub("~stage", self.String, queue_size=16, latch=True)
+        self.p_thresholds = pub("~thresholds", self.V3, queue_size=16, latch=True)
+        self.p_latency = pub("~latency", self.F64A, queue_size=16, latch=True)
+        self.p_faults = pub("~faults", self.String, queue_size=100)
         self._seq = 0
 
     def _time(self, t_us: int) -> Any:
@@ -115,35 +112,6 @@ class _Outputs:
         array = self.F64A(data=values)
         array.layout.dim = self._dims
         self.p_array.publish(array)
-
-    def counts(self, raw: int, edge: int, corner: int, end_us: int) -> None:
-        msg = self.V3()
-        msg.header.stamp = self._time(end_us)
-        msg.vector.x, msg.vector.y, msg.vector.z = float(raw), float(edge), float(corner)
-        self.p_counts.publish(msg)
-
-    def slip(self, state: bool) -> None:
-        self.p_slip.publish(self.Bool(data=bool(state)))
-
-    def stage(self, name: str) -> None:
-        self.p_stage.publish(self.String(data=name))
-
-    def force(self, force_pct: float) -> None:
-        self.p_force.publish(self.Float64(data=float(force_pct)))
-
-    def thresholds(self, raw: float, edge: float, corner: float, t_us: int) -> None:
-        msg = self.V3()
-        msg.header.stamp = self._time(t_us)
-        msg.vector.x, msg.vector.y, msg.vector.z = raw, edge, corner
-        self.p_thresholds.publish(msg)
-
-    def latency(self, values: list[float]) -> None:
-        msg = self.F64A(data=values)
-        msg.layout.dim = self._lat_dims
-        self.p_latency.publish(msg)
-
-    def fault(self, text: str) -> None:
-        self.p_faults.publish(self.String(data=text))
 
 
 class SlipNode:

@@ -155,78 +155,39 @@ def events_qos(reliability: str, depth: int) -> Any:
 
 
 # --------------------------------------------------------------------------- outputs
-class _Outputs:
-    """:class:`evslip.ros.common.Outputs` with rclpy publishers (standard types)."""
+class _Outputs(common.StandardOutputs):
+    """:class:`evslip.ros.common.Outputs` with rclpy publishers (standard types; the shared
+    ones in :class:`~evslip.ros.common.StandardOutputs`)."""
 
     def __init__(self, node: Any) -> None:
-        from geometry_msgs.msg import Vector3Stamped
-        from std_msgs.msg import (
-            Bool,
-            Float64,
-            Float64MultiArray,
-            MultiArrayDimension,
-            MultiArrayLayout,
-            String,
-        )
+        import geometry_msgs.msg
+        import std_msgs.msg
 
+        super().__init__(std_msgs.msg, geometry_msgs.msg, _stamp, frame_id="event_camera")
         self.node = node
-        self.Bool, self.Float64, self.String = Bool, Float64, String
-        self.F64A, self.V3 = Float64MultiArray, Vector3Stamped
-        self.window_layout = MultiArrayLayout(dim=[MultiArrayDimension(
+        self.window_layout = std_msgs.msg.MultiArrayLayout(dim=[std_msgs.msg.MultiArrayDimension(
             label=",".join(common.WINDOW_FIELDS), size=len(common.WINDOW_FIELDS),
             stride=len(common.WINDOW_FIELDS))])
-        self.latency_layout = MultiArrayLayout(dim=[MultiArrayDimension(
-            label=",".join(common.LATENCY_FIELDS), size=len(common.LATENCY_FIELDS),
-            stride=len(common.LATENCY_FIELDS))])
         latched = _latched_qos()
         # transient local as well: a subscriber that joins (or whose discovery completes)
         # late gets the last 10000 windows (5 s) too
         history = _latched_qos(10000)
-        self.p_window = node.create_publisher(Float64MultiArray, "~/window", history)
-        self.p_counts = node.create_publisher(Vector3Stamped, "~/counts", history)
-        self.p_slip = node.create_publisher(Bool, "~/slip", latched)
-        self.p_stage = node.create_publisher(String, "~/stage", latched)
-        self.p_force = node.create_publisher(Float64, "~/grip_force", latched)
-        self.p_thresholds = node.create_publisher(Vector3Stamped, "~/thresholds", latched)
-        self.p_latency = node.create_publisher(Float64MultiArray, "~/latency", latched)
-        self.p_faults = node.create_publisher(String, "~/faults", 100)
-        self.frame_id = "event_camera"
+        self.p_window = node.create_publisher(self.F64A, "~/window", history)
+        self.p_counts = node.create_publisher(self.V3, "~/counts", history)
+        self.p_slip = node.create_publisher(self.Bool, "~/slip", latched)
+        self.p_stage = node.create_publisher(self.String, "~/stage", latched)
+        self.p_force = node.create_publisher(self.Float64, "~/grip_force", latched)
+        self.p_thresholds = node.create_publisher(self.V3, "~/thresholds", latched)
+        self.p_latency = node.create_publisher(self.F64A, "~/latency", latched)
+        self.p_faults = node.create_publisher(self.String, "~/faults", 100)
+
+    def wanted(self, publisher: Any) -> bool:
+        # (nobody listening: no message built; ~30 us per window saved at 2000 windows/s)
+        return publisher.get_subscription_count() > 0
 
     def window(self, values: list[float], end_us: int) -> None:
-        # (nobody listening: no message built; ~30 us per window saved at 2000 windows/s)
-        if self.p_window.get_subscription_count():
+        if self.wanted(self.p_window):
             self.p_window.publish(self.F64A(layout=self.window_layout, data=values))
-
-    def counts(self, raw: int, edge: int, corner: int, end_us: int) -> None:
-        if not self.p_counts.get_subscription_count():
-            return
-        msg = self.V3()
-        msg.header.stamp = _stamp(end_us)
-        msg.header.frame_id = self.frame_id
-        msg.vector.x, msg.vector.y, msg.vector.z = float(raw), float(edge), float(corner)
-        self.p_counts.publish(msg)
-
-    def slip(self, state: bool) -> None:
-        self.p_slip.publish(self.Bool(data=bool(state)))
-
-    def stage(self, name: str) -> None:
-        self.p_stage.publish(self.String(data=name))
-
-    def force(self, force_pct: float) -> None:
-        self.p_force.publish(self.Float64(data=float(force_pct)))
-
-    def thresholds(self, raw: float, edge: float, corner: float, t_us: int) -> None:
-        msg = self.V3()
-        msg.header.stamp = _stamp(t_us)
-        msg.header.frame_id = self.frame_id
-        msg.vector.x, msg.vector.y, msg.vector.z = raw, edge, corner
-        self.p_thresholds.publish(msg)
-
-    def latency(self, values: list[float]) -> None:
-        self.p_latency.publish(self.F64A(layout=self.latency_layout, data=values))
-
-    def fault(self, text: str) -> None:
-        self.p_faults.publish(self.String(data=text))
 
 
 # --------------------------------------------------------------------------- the node
