@@ -98,6 +98,30 @@ def _stop(proc, timeout: float = 15.0) -> None:
     proc.wait(5)
 
 
+def start_roscore(tmp_path: Path, timeout_s: float = 30.0):
+    """``roscore`` on a free 127.0.0.1 port, answering: ``(process, env)``, the environment
+    pointing a node at it (ROS home and logs in ``tmp_path``). The caller stops the process."""
+    port = _free_port()
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
+               ROS_HOME=str(tmp_path / "ros_home"), ROS_LOG_DIR=str(tmp_path / "ros_log"),
+               PYTHONUNBUFFERED="1")
+    env.pop("ROS_HOSTNAME", None)
+    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    master = xmlrpc.client.ServerProxy(f"http://127.0.0.1:{port}")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            master.getPid("/evslip_test")
+            return core, env
+        except OSError:
+            if time.monotonic() > deadline or core.poll() is not None:
+                _stop(core)
+                pytest.fail(f"roscore did not come up within {timeout_s:g} s")
+            time.sleep(0.2)
+
+
 def _tool(args: list[str], env: dict, timeout: float = 30.0) -> str:
     proc = subprocess.run(args, env=env, capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, (args, proc.stdout, proc.stderr)
@@ -130,28 +154,11 @@ def test_event_packet_node_with_stock_tools(tmp_path):
     t_last = int(pipe._t_max)
     wait_end = max(e for e in expected.windows["end_us"].tolist() if e <= t_last)
 
-    port = _free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
-               ROS_HOME=str(tmp_path / "ros_home"), ROS_LOG_DIR=str(tmp_path / "ros_log"),
-               PYTHONUNBUFFERED="1")
-    env.pop("ROS_HOSTNAME", None)
     core = node = player = None
     log_path = tmp_path / "node_run.h5"
     node_out = open(tmp_path / "node.out", "wb")
     try:
-        core = subprocess.Popen(["roscore", "-p", str(port)], env=env, cwd=tmp_path,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
-        master = xmlrpc.client.ServerProxy(f"http://127.0.0.1:{port}")
-        deadline = time.monotonic() + 20
-        while True:
-            try:
-                master.getPid("/evslip_test")
-                break
-            except OSError:
-                if time.monotonic() > deadline or core.poll() is not None:
-                    pytest.fail("roscore did not come up within 20 s")
-                time.sleep(0.2)
+        core, env = start_roscore(tmp_path)
         node = subprocess.Popen(
             [sys.executable, "-m", "evslip.ros.node", "__name:=evslip",
              "_events_type:=packet", "_events_topic:=/event_camera/events",

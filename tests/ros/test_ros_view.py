@@ -10,13 +10,9 @@ dropped, and the node's output reports the view. A bad ``~view`` stops the node 
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
-import time
-import xmlrpc.client
 
-import numpy as np
 import pytest
 from tests.ros.test_ros1_tools import (
     BAG,
@@ -25,34 +21,13 @@ from tests.ros.test_ros1_tools import (
     REPO,
     SAMPLING_US,
     SYSTEM_PYTHON,
-    _free_port,
     _ros_missing,
     _stop,
+    start_roscore,
 )
+from tests.viz.view_checks import assert_rrd_equals_runlog
 
 pytestmark = pytest.mark.ros
-
-
-def _roscore(tmp_path):
-    port = _free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
-               ROS_HOME=str(tmp_path / "ros_home"), ROS_LOG_DIR=str(tmp_path / "ros_log"),
-               PYTHONUNBUFFERED="1")
-    env.pop("ROS_HOSTNAME", None)
-    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, cwd=tmp_path,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    master = xmlrpc.client.ServerProxy(f"http://127.0.0.1:{port}")
-    deadline = time.monotonic() + 30
-    while True:
-        try:
-            master.getPid("/evslip_test")
-            return core, env
-        except OSError:
-            if time.monotonic() > deadline or core.poll() is not None:
-                _stop(core)
-                pytest.fail("roscore did not come up within 30 s")
-            time.sleep(0.2)
 
 
 @pytest.fixture
@@ -60,7 +35,7 @@ def ros(tmp_path):
     reason = _ros_missing()
     if reason:
         pytest.skip(reason)
-    core, env = _roscore(tmp_path)
+    core, env = start_roscore(tmp_path)
     try:
         yield env
     finally:
@@ -73,8 +48,6 @@ def test_node_view_rrd_equals_its_run_log(tmp_path, ros):
         pytest.skip(f"{BAG} is not there (../shared/data)")
     from evslip.io import read_events
     from evslip.runtime.runlog import read_runlog
-    from evslip.runtime.stages import Stage
-    from evslip.viz import rerun_view as rv
 
     t = read_events(BAG).events["t"]
     t0, t_last = int(t[0]), int(t[-1])
@@ -107,25 +80,8 @@ def test_node_view_rrd_equals_its_run_log(tmp_path, ros):
     text = (tmp_path / "node.out").read_text(errors="replace")
     assert f"view: 0 item(s) dropped; saved to {rrd}" in text, text[-3000:]
     run = read_runlog(log)
-    w = run.windows
-    mon = w["stage"] == int(Stage.MONITORING)
-    assert w.size > 100 and mon.any() and run.thresholds.size == 1
-    scalars = rv.read_rrd_scalars(rrd)
-    origin = int(w["start_us"][0])  # (the view's origin: the first event, the first window)
-    assert origin == t0
-    for ch in ("raw", "edge", "corner"):
-        times, values = scalars[f"counts/{ch}/count"]
-        assert times.tolist() == (w["end_us"] - origin).tolist(), ch
-        assert values.astype(np.int64).tolist() == w[ch].astype(np.int64).tolist(), ch
-    th = run.thresholds[0]
-    t_on, on = scalars["counts/raw/on"]
-    assert t_on.tolist() == (w["end_us"][mon] - origin).tolist()
-    assert np.allclose(on, max(float(th["raw"]), float(th["floor"])) * (1 + float(th["sbias"])))
-    stage = w["stage"].astype(np.int64)
-    change = np.flatnonzero(np.r_[True, stage[1:] != stage[:-1]])
-    assert rv.read_rrd_states(rrd)["state/stage"] == [
-        (int(w["start_us"][k]) - origin, Stage(int(stage[k])).name) for k in change]
-    assert scalars["view/dropped"][1].max() == 0
+    assert int(run.windows["start_us"][0]) == t0  # (the view's origin: the first event)
+    assert_rrd_equals_runlog(rrd, run)
 
 
 def test_a_bad_view_value_stops_the_node_at_its_start(tmp_path, ros):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from tests.ros2.test_ros2_node import (
     DATA,
@@ -26,6 +25,7 @@ from tests.ros2.test_ros2_node import (
     run_node,
 )
 from tests.ros2.test_ros2_node import Domain as _Domain
+from tests.viz.view_checks import assert_rrd_equals_runlog
 
 pytestmark = pytest.mark.ros2
 
@@ -34,8 +34,6 @@ pytestmark = pytest.mark.ros2
 def test_node_view_rrd_equals_its_run_log(tmp_path):
     pytest.importorskip("rerun")
     from evslip.runtime.runlog import read_runlog
-    from evslip.runtime.stages import Stage
-    from evslip.viz import rerun_view as rv
 
     folder = DATA / "test_events_2"
     if not folder.is_dir():
@@ -56,27 +54,7 @@ def test_node_view_rrd_equals_its_run_log(tmp_path):
     run = read_runlog(log)
     node_out = (tmp_path / "node.out").read_text(errors="replace")
     assert f"view: 0 item(s) dropped; saved to {rrd}" in node_out, _outputs(tmp_path)
-    w = run.windows
-    assert w.size > 100 and (w["stage"] == int(Stage.MONITORING)).any()
-    scalars = rv.read_rrd_scalars(rrd)
-    origin = int(w["start_us"][0])  # (the view's origin: the first event, the first window)
-    for ch in ("raw", "edge", "corner"):
-        t, values = scalars[f"counts/{ch}/count"]
-        assert t.tolist() == (w["end_us"] - origin).tolist(), ch
-        assert values.astype(np.int64).tolist() == w[ch].astype(np.int64).tolist(), ch
-    # the thresholds drawn on the monitored windows are the run log's
-    mon = w["stage"] == int(Stage.MONITORING)
-    assert run.thresholds.size == 1
-    th = run.thresholds[0]
-    t_on, on = scalars["counts/raw/on"]
-    assert t_on.tolist() == (w["end_us"][mon] - origin).tolist()
-    assert np.allclose(on, max(float(th["raw"]), float(th["floor"])) * (1 + float(th["sbias"])))
-    # the stage lane: a change wherever the windows' stage changes
-    stage = w["stage"].astype(np.int64)
-    change = np.flatnonzero(np.r_[True, stage[1:] != stage[:-1]])
-    assert rv.read_rrd_states(rrd)["state/stage"] == [
-        (int(w["start_us"][k]) - origin, Stage(int(stage[k])).name) for k in change]
-    assert scalars["view/dropped"][1].max() == 0
+    assert_rrd_equals_runlog(rrd, run)
 
 
 @needs_ros2

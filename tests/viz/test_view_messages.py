@@ -53,15 +53,31 @@ def _answer(conn: Connection) -> dict:
     return json.loads(conn.recv_bytes().decode("utf-8"))
 
 
-def test_a_pickle_is_refused_not_run(tmp_path):
-    marker = tmp_path / "ran"
+def _exchange(*messages: bytes | dict) -> list[dict]:
+    """Start a view process, send it ``messages`` (bytes as they are, a dict as a header
+    without buffers), one answer read after each dict and after the last; it must exit 1."""
     process, conn = _start()
+    answers = []
     try:
-        conn.send_bytes(pickle.dumps(_Touch(marker)))
-        answer = _answer(conn)
+        for m in messages:
+            if isinstance(m, dict):
+                rv._send_message(conn, m)
+                answers.append(_answer(conn))
+            else:
+                conn.send_bytes(m)
+        answers.append(_answer(conn))
         assert process.wait(60) == 1
     finally:
         conn.close()
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    return answers
+
+
+def test_a_pickle_is_refused_not_run(tmp_path):
+    marker = tmp_path / "ran"
+    (answer,) = _exchange(pickle.dumps(_Touch(marker)))
     assert answer["type"] == "ready"
     assert answer["error"].startswith("message 0: malformed view message: not a JSON header")
     assert not marker.exists()
@@ -85,16 +101,9 @@ def _init(tmp_path) -> dict:
 ], ids=["pickle", "nan", "type", "length", "object-dtype"])
 def test_a_malformed_batch_ends_the_view_with_a_clear_error(tmp_path, bad, reason):
     marker = tmp_path / "ran"
-    process, conn = _start()
-    try:
-        rv._send_message(conn, _init(tmp_path))
-        assert _answer(conn) == {"type": "ready", "error": None, "buffers": []}
-        conn.send_bytes(bad(marker))
-        conn.send_bytes(b"abc")  # (a buffer, for the headers that announce one)
-        answer = _answer(conn)
-        assert process.wait(60) == 1
-    finally:
-        conn.close()
+    # (b"abc": a buffer, for the headers that announce one)
+    ready, answer = _exchange(_init(tmp_path), bad(marker), b"abc")
+    assert ready == {"type": "ready", "error": None, "buffers": []}
     assert answer["type"] == "done"
     assert answer["error"].startswith("message 1: malformed view message: ")
     assert reason in answer["error"]
