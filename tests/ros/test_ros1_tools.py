@@ -122,6 +122,23 @@ def start_roscore(tmp_path: Path, timeout_s: float = 30.0):
             time.sleep(0.2)
 
 
+def play_bag(tmp_path: Path, env: dict, wait_end_us: int, timeout_s: float = 90.0) -> None:
+    """``ros1_packet_player.py``: the shared ROS 1 bag's EventPacket messages as recorded,
+    until the node's counts reach a window ending at ``wait_end_us`` (``player.json``)."""
+    player = subprocess.Popen(
+        [SYSTEM_PYTHON, str(HERE / "ros1_packet_player.py"), str(BAG), "/event_camera/events",
+         str(wait_end_us), str(tmp_path / "player.json"), "--timeout", str(timeout_s)],
+        env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        start_new_session=True)
+    try:
+        out, _ = player.communicate(timeout=timeout_s + 30)
+    finally:
+        _stop(player)
+    node_out = tmp_path / "node.out"
+    assert player.returncode == 0, out.decode(errors="replace") + (
+        node_out.read_text(errors="replace") if node_out.exists() else "")
+
+
 def _tool(args: list[str], env: dict, timeout: float = 30.0) -> str:
     proc = subprocess.run(args, env=env, capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, (args, proc.stdout, proc.stderr)
@@ -154,7 +171,7 @@ def test_event_packet_node_with_stock_tools(tmp_path):
     t_last = int(pipe._t_max)
     wait_end = max(e for e in expected.windows["end_us"].tolist() if e <= t_last)
 
-    core = node = player = None
+    core = node = None
     log_path = tmp_path / "node_run.h5"
     node_out = open(tmp_path / "node.out", "wb")
     try:
@@ -176,14 +193,7 @@ def test_event_packet_node_with_stock_tools(tmp_path):
             time.sleep(0.3)
         answer = _tool(["rosservice", "call", "/evslip/start_sampling"], env)
         assert "success: True" in answer and "SAMPLING from the first window" in answer, answer
-        player = subprocess.Popen(
-            [SYSTEM_PYTHON, str(HERE / "ros1_packet_player.py"), str(BAG),
-             "/event_camera/events", str(wait_end), str(tmp_path / "player.json"),
-             "--timeout", "60"], env=env, cwd=tmp_path, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, start_new_session=True)
-        out, _ = player.communicate(timeout=90)
-        assert player.returncode == 0, out.decode(errors="replace") + \
-            (tmp_path / "node.out").read_text()
+        play_bag(tmp_path, env, wait_end)
         # Debian's rostopic decodes the standard-typed outputs (latched ones here)
         latency = _tool(["rostopic", "echo", "-n", "1", "/evslip/latency"], env)
         assert "data: [" in latency and "p50_us" in latency, latency
@@ -196,7 +206,7 @@ def test_event_packet_node_with_stock_tools(tmp_path):
         _stop(node)
         assert node.returncode == 0, (tmp_path / "node.out").read_text()
     finally:
-        for proc in (player, node, core):
+        for proc in (node, core):
             _stop(proc)
         node_out.close()
 

@@ -31,16 +31,15 @@ import os
 import re
 import shutil
 import signal
-import socket
 import struct
 import subprocess
 import sys
 import time
-import xmlrpc.client
 from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.ros.test_ros1_tools import start_roscore
 
 from evslip.core import EventArray
 from evslip.io.rosbag_writer import serialize_event_array
@@ -80,12 +79,6 @@ for name in ("rospy", "genpy", "std_msgs.msg", "geometry_msgs.msg"):
         print(name)
         sys.exit(1)
 """
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _stop(proc: subprocess.Popen | None, timeout: float = 60.0) -> None:
@@ -223,30 +216,13 @@ def test_node_reports_slip_and_commands_the_grip(tmp_path, simulated, threads):
     wrench_rows = tmp_path / "wrench.bin"
     wrench.astype(WRENCH_ROW).tofile(wrench_rows)
 
-    port = _free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
-               ROS_HOME=str(tmp_path / "ros_home"), ROS_LOG_DIR=str(tmp_path / "ros_log"),
-               PYTHONUNBUFFERED="1")
-    env.pop("ROS_HOSTNAME", None)
     log_path = tmp_path / "node_run.h5"
     out_path = tmp_path / "player.json"
     core = node = player = None
     node_out = open(tmp_path / "node.out", "wb")
     player_out = open(tmp_path / "player.out", "wb")
     try:
-        core = subprocess.Popen(["roscore", "-p", str(port)], env=env, cwd=tmp_path,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
-        master = xmlrpc.client.ServerProxy(f"http://127.0.0.1:{port}")
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while True:
-            try:
-                master.getPid("/evslip_test")
-                break
-            except OSError:
-                if time.monotonic() > deadline or core.poll() is not None:
-                    pytest.fail(f"roscore did not come up within {START_TIMEOUT_S:g} s")
-                time.sleep(0.2)
+        core, env = start_roscore(tmp_path, START_TIMEOUT_S)
         node = subprocess.Popen(
             [sys.executable, "-m", "evslip.ros.node", "__name:=evslip", "_task:=external",
              f"_min_force_pct:={TASK.min_force_pct}", f"_max_force_pct:={TASK.max_force_pct}",

@@ -17,12 +17,11 @@ import pytest
 from tests.ros.test_ros1_tools import (
     BAG,
     GRASP_US,
-    HERE,
     REPO,
     SAMPLING_US,
-    SYSTEM_PYTHON,
     _ros_missing,
     _stop,
+    play_bag,
     start_roscore,
 )
 from tests.viz.view_checks import assert_rrd_equals_runlog
@@ -53,7 +52,7 @@ def test_node_view_rrd_equals_its_run_log(tmp_path, ros):
     t0, t_last = int(t[0]), int(t[-1])
     wait_end = t0 + (t_last - t0) // 500 * 500  # the last window the data close
     rrd, log = tmp_path / "node.rrd", tmp_path / "node_run.h5"
-    node = player = None
+    node = None
     node_out = open(tmp_path / "node.out", "wb")
     try:
         node = subprocess.Popen(
@@ -63,19 +62,11 @@ def test_node_view_rrd_equals_its_run_log(tmp_path, ros):
              "_stall_timeout_s:=60.0", f"_log:={log}", f"_view:={rrd}"],
             env=ros, cwd=REPO, stdout=node_out, stderr=subprocess.STDOUT,
             start_new_session=True)
-        player = subprocess.Popen(
-            [SYSTEM_PYTHON, str(HERE / "ros1_packet_player.py"), str(BAG),
-             "/event_camera/events", str(wait_end), str(tmp_path / "player.json"),
-             "--timeout", "90"], env=ros, cwd=tmp_path, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, start_new_session=True)
-        out, _ = player.communicate(timeout=120)
-        assert player.returncode == 0, out.decode(errors="replace") + \
-            (tmp_path / "node.out").read_text()
+        play_bag(tmp_path, ros, wait_end)
         _stop(node, timeout=60)
         assert node.returncode == 0, (tmp_path / "node.out").read_text()
     finally:
-        for proc in (player, node):
-            _stop(proc)
+        _stop(node)
         node_out.close()
     text = (tmp_path / "node.out").read_text(errors="replace")
     assert f"view: 0 item(s) dropped; saved to {rrd}" in text, text[-3000:]
