@@ -42,7 +42,7 @@ def test_every_reading_command_takes_the_text_columns(shared_data, tmp_path, com
     e = ref
     with open(text, "w") as fh:
         fh.write("col_a,col_b,col_c,col_d\n")
-        for row in zip(e["x"], e["y"], e["t"], e["p"]):
+        for row in zip(e["x"], e["y"], e["t"], e["p"], strict=True):
             fh.write(",".join(str(int(v)) for v in row) + "\n")
     assert main([command[0], str(text), *command[1:], "--columns", "xytp", "--json",
                  "--width", "240", "--height", "180"]) == 0

@@ -37,7 +37,7 @@ def naive_images(ev, lab, span_us, origin_us):
     """One event at a time: the pixel keeps the highest class, with the polarity of that
     class's latest event; one image per span (the spans between events are empty: none)."""
     out = {}
-    for e, c in zip(ev, lab if lab is not None else [0] * len(ev)):
+    for e, c in zip(ev, lab if lab is not None else [0] * len(ev), strict=True):
         k = (int(e["t"]) - origin_us) // span_us
         img = out.setdefault(k, np.zeros((GEOM.height, GEOM.width), dtype=np.uint8))
         cur = img[e["y"], e["x"]]
@@ -56,12 +56,12 @@ def test_event_image_matches_naive_twin_in_any_chunking(labelled):
         imager = rv.EventImager(GEOM, 7_000, 0)
         frames = []
         bounds = [0, *cuts, len(ev)]
-        for a, b in zip(bounds[:-1], bounds[1:]):
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
             frames += imager.push(ev["t"][a:b], ev["x"][a:b], ev["y"][a:b], ev["p"][a:b],
                                   None if lab is None else lab[a:b])
         frames += imager.flush()
         assert [t for t, _ in frames] == [t for t, _ in expected]
-        for (_, got), (_, want) in zip(frames, expected):
+        for (_, got), (_, want) in zip(frames, expected, strict=True):
             np.testing.assert_array_equal(got, want)
     if not labelled:
         assert max(int(img.max()) for _, img in expected) <= 2  # flat ON / OFF only
@@ -99,7 +99,7 @@ def test_full_queue_drops_and_counts_never_waits(tmp_path):
     t0 = int(ev["t"][0])
     expected = naive_images(ev[:30], lab[:30], 1000, t0)
     assert [t for t, _ in images] == [t - t0 for t, _ in expected]  # (rrd: from the origin)
-    for (_, got), (_, want) in zip(images, expected):
+    for (_, got), (_, want) in zip(images, expected, strict=True):
         np.testing.assert_array_equal(got, want)
     assert rv.read_rrd_scalars(tmp_path / "v.rrd")["view/dropped"][1][-1] == 2
 

@@ -17,9 +17,9 @@ SPAN_MS = click.FloatRange(min=0.5, max=10_000.0)
 
 
 def web_url_message(viewer) -> str:
-    return (f"web viewer: {viewer.url}\n(served on 127.0.0.1 only; from another machine use "
-            f"'ssh -L {viewer.web_port}:127.0.0.1:{viewer.web_port} -L {viewer.grpc_port}:"
-            f"127.0.0.1:{viewer.grpc_port} HOST')")
+    from evslip.viz import rerun_view as rv
+
+    return rv.web_viewer_message(viewer)
 
 
 def open_view(save: str | None, web: bool, *, truth: bool, name: str):
@@ -27,13 +27,7 @@ def open_view(save: str | None, web: bool, *, truth: bool, name: str):
     ``None``) asked for by the flags; without --save and --web, the native viewer."""
     from evslip.viz import rerun_view as rv
 
-    viewer = None
-    if web:
-        viewer = rv.WebViewer()
-        viewer.wait_ready()
-    destination = rv.Destination(save=save, web_url=None if viewer is None else viewer.grpc_url,
-                                 spawn=not (save or web), name=name, truth=truth)
-    return destination, viewer
+    return rv.open_destination(save=save, web=web, name=name, truth=truth)
 
 
 def serve_until_ctrl_c(viewer) -> None:

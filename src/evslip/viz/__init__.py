@@ -26,7 +26,8 @@ _EXPORTS = {
         "log_detection", "log_runlog", "log_sim_folder", "read_sim_folder", "is_sim_folder",
         "detection_rows", "Destination", "view_run", "view_path", "DetectSettings",
         "read_rrd_scalars", "read_rrd_states", "read_rrd_images", "screenshot", "EventImager",
-        "ENTITIES", "EVENT_CLASSES",
+        "ENTITIES", "EVENT_CLASSES", "start_view", "open_destination", "web_viewer_message",
+        "view_report_text",
     ),
 }
 __all__, __getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)

@@ -270,7 +270,8 @@ def open_recording(*, save: str | os.PathLike[str] | None = None,
                    spawn: bool = False, name: str = "evslip", truth: bool = False,
                    ft: bool = True, latency: bool = True) -> Any:
     """A Rerun recording stream that writes to ``save`` (an .rrd file), a :class:`WebViewer`
-    (or its gRPC URL), and / or a native viewer it spawns (``spawn``: needs a display), with the blueprint.
+    (or its gRPC URL), and / or a native viewer it spawns (``spawn``: needs a display), with
+    the blueprint.
 
     At least one destination is needed (:class:`ConfigError`)."""
     rr = _rr()
@@ -342,7 +343,7 @@ class EventImager:
         bounds = [0, *cuts.tolist(), t.size]
         xs, ys = x.astype(np.intp), y.astype(np.intp)
         ps = p.astype(np.uint8)
-        for a, b in zip(bounds[:-1], bounds[1:]):
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
             if b <= a:
                 continue
             k = int(span[a])
@@ -485,7 +486,7 @@ class _Logger:
 
     def _state(self, entity: str, t_us: Iterable[int], states: Iterable[str]) -> None:
         rr = self.rr
-        for t, state in zip(t_us, states):
+        for t, state in zip(t_us, states, strict=True):
             self.rec.set_time("time", duration=(int(t) - self.origin_us) * 1e-6)
             self.rec.log(entity, rr.StateChange(state=[state]))
 
@@ -1867,7 +1868,7 @@ def read_rrd_states(path: str | os.PathLike[str]) -> dict[str, list[tuple[int, s
         t = batch.column("time").cast("int64").to_numpy() // 1000
         states = batch.column(name).to_pylist()
         lane = out.setdefault(chunk.entity_path.lstrip("/"), [])
-        lane.extend((int(a), (s[0] if s else "")) for a, s in zip(t, states))
+        lane.extend((int(a), (s[0] if s else "")) for a, s in zip(t, states, strict=True))
     for lane in out.values():
         lane.sort(key=lambda item: item[0])
     return out
@@ -1889,7 +1890,7 @@ def read_rrd_images(path: str | os.PathLike[str], entity: str = "events"
         t = batch.column("time").cast("int64").to_numpy() // 1000
         buffers = batch.column("SegmentationImage:buffer").to_pylist()
         formats = batch.column("SegmentationImage:format").to_pylist()
-        for a, buf, fmt in zip(t, buffers, formats):
+        for a, buf, fmt in zip(t, buffers, formats, strict=True):
             f = fmt[0]
             img = np.frombuffer(bytes(buf[0]), dtype=np.uint8).reshape(f["height"], f["width"])
             out.append((int(a), img))
