@@ -166,8 +166,7 @@ def test_web_viewer_serves_on_localhost_only():
 
 def test_view_process_runs_at_idle_priority_and_from_an_unguarded_script(tmp_path):
     """The view process is a plain ``python -m`` child (a script without a main guard works:
-    multiprocessing's spawn would have run it again), scheduled SCHED_IDLE on Linux."""
-    import os
+    multiprocessing's spawn would have run it again), every thread at nice 19 once open."""
     import subprocess
 
     script = tmp_path / "unguarded.py"
@@ -188,9 +187,9 @@ ev["x"] = rng.integers(0, 24, ev.size); ev["y"] = rng.integers(0, 18, ev.size)
 ev["p"] = rng.integers(0, 2, ev.size)
 task = TaskScript(approach="baseline", sampling_us=100000, grasp_us=0)
 view = rv.RerunView(rv.Destination(save={str(tmp_path / 'v.rrd')!r}), geom, window_us=500,
-                    queue_size=1 << 16)  # (idle priority: ~0.1 s of its CPU time is needed)
-if hasattr(os, "SCHED_IDLE"):
-    print("policy", os.sched_getscheduler(view._process.pid) == os.SCHED_IDLE)
+                    queue_size=1 << 16)  # (low priority: ~0.1 s of its CPU time is needed)
+tids = os.listdir(f"/proc/{{view._process.pid}}/task")
+print("nice", sorted({{os.getpriority(os.PRIO_PROCESS, int(t)) for t in tids}}))
 watched = rv.watch(Pipeline(task, geometry=geom), view)
 report = run(ReplaySource(EventArray(ev, geom), window_us=500), watched)
 print("status", report.status, watched.view_report)
@@ -200,7 +199,6 @@ print("status", report.status, watched.view_report)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "status complete {'dropped': {'events': 0, 'windows': 0, 'ft': 0, 'truth': 0}, " \
            "'error': None}" in out.stdout
-    if hasattr(os, "SCHED_IDLE"):
-        assert "policy True" in out.stdout
+    assert "nice [19]" in out.stdout, out.stdout  # every thread, Rerun's too
     counts = rv.read_rrd_scalars(tmp_path / "v.rrd")["counts/raw/count"]
     assert counts[0].size == 799 and counts[1].sum() > 0

@@ -36,7 +36,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -1009,9 +1009,10 @@ def _read_init(header: Mapping[str, Any], index: int = 0) -> tuple[Destination, 
                              marker_size_mm=None if marker is None else float(marker))
 
 
-def _view_process(conn: Any) -> int:
+def _view_process(conn: Any, on_open: Callable[[], Any] | None = None) -> int:
     """The view process (``python -m evslip.viz.view_process``): reads the ``init`` message,
-    opens the destination and answers ``ready`` (its error or null), then applies every
+    opens the destination (then calls ``on_open``: the priority is lowered there) and answers
+    ``ready`` (its error or null), then applies every
     ``batch`` until ``end`` and answers ``done``. After an error in applying a batch it keeps
     reading (and discards) so the sender never blocks on a full pipe; a malformed message
     ends it (answered ``done`` with the refusal: the stream cannot be trusted past it).
@@ -1030,6 +1031,8 @@ def _view_process(conn: Any) -> int:
     try:
         rec = destination.open()
         lg = _Logger(rec, **logger_kwargs)
+        if on_open is not None:
+            on_open()
     except BaseException as exc:
         error = repr(exc)
     _answer(conn, "ready", error)
@@ -1115,9 +1118,9 @@ class RerunView:
         ``False`` handles every item at once on the caller's thread (nothing dropped; for
         offline logging and tests).
     low_priority:
-        Run the view process ``SCHED_IDLE`` (Linux; ``nice 19`` elsewhere): it only gets CPU
-        time nothing else wants, so on a busy machine the view falls behind and drops, the
-        loop does not. ``False``: normal priority (a test that needs every item in time on a
+        Run the view process at ``nice 19`` once it is open (every thread: see
+        :func:`evslip.viz.view_process.lowest_priority`): the least CPU share, so on a busy
+        machine the view falls behind and drops, the loop does not. ``False``: normal priority (a test that needs every item in time on a
         shared machine).
     """
 

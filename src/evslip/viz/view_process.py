@@ -18,20 +18,27 @@ from multiprocessing.connection import Connection
 
 
 def lowest_priority() -> None:
-    """Run this process (and the threads Rerun starts in it) only on CPU time nothing else
-    wants: ``SCHED_IDLE`` on Linux, else ``nice 19``. The loop's process keeps its cores; when
-    the machine is busy the view falls behind, and its queue drops, counted."""
+    """Lower every thread of this process (Rerun's included) to ``nice 19``, the least CPU
+    share the normal scheduler gives: about 1.5 % of a core beside one busy nice-0 task, so
+    the loop keeps its cores and, when the machine is busy, the view falls behind and its
+    queue drops, counted. Called once the destination is open: the imports and Rerun's start
+    run at normal priority (at nice 19 behind two busy cores they took minutes).
+
+    Not ``SCHED_IDLE``: that gets no CPU at all while anything else runs; behind two busy
+    loops on this 2-core machine the view process did not even start within 60 s.
+    On Linux the nice value is per thread: each thread of ``/proc/self/task`` is set (a thread
+    they start later inherits it)."""
     import os
 
     try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-        return
-    except (AttributeError, OSError):
-        pass
-    try:
-        os.nice(19)
-    except (AttributeError, OSError):
-        pass
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, 19)
+        except (AttributeError, OSError):  # (another platform, or a thread gone)
+            pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,12 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     # its run and ends this one (``end``, or its socket closing); dying here first would lose
     # the last batches.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if "--normal-priority" not in argv[1:]:
-        lowest_priority()  # (before Rerun is imported: its threads inherit the policy)
     conn = Connection(int(argv[0]))
     from evslip.viz.rerun_view import _view_process
 
-    return _view_process(conn)
+    low = "--normal-priority" not in argv[1:]
+    return _view_process(conn, on_open=lowest_priority if low else None)
 
 
 if __name__ == "__main__":
