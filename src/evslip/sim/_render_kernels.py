@@ -245,11 +245,15 @@ def texture_frame(tcols, trows, cu, cv, cos_t, sin_t, texel_px_u, texel_px_v):
 
 
 @njit(cache=True)
-def texture_accumulate(acc, texture, face, ou, ov, au, av, bu, bv):
-    """Add the texture's weighted grid-line edges into ``acc`` (``ou, ov`` local to ``acc``)."""
+def texture_edges(texture, face, ou, ov, au, av, bu, bv):
+    """The texture's grid-line edges with their weights: rows ``x0, y0, x1, y1, w`` (the
+    texel grid mapped by ``(ou, ov) + c (au, av) + r (bu, bv)``), only those with ``w != 0``.
+
+    A texel (c, r), traversed (c, r) (c+1, r) (c+1, r+1) (c, r+1), has coverage -1 in the
+    accumulation convention (rotation and scaling keep the orientation): callers apply -w."""
     trows, tcols = texture.shape
-    # a texel (c, r), traversed (c, r) (c+1, r) (c+1, r+1) (c, r+1), has coverage -1 in the
-    # accumulation convention (rotation and scaling keep the orientation): weights carry -1
+    edges = np.empty((trows * (tcols + 1) + (trows + 1) * tcols, 5))
+    n = 0
     for r in range(trows):
         for k in range(tcols + 1):
             # vertical grid line k, from (k, r) to (k, r + 1): right edge of texel k - 1,
@@ -260,8 +264,12 @@ def texture_accumulate(acc, texture, face, ou, ov, au, av, bu, bv):
             if k < tcols:
                 w -= texture[r, k] - face
             if w != 0.0:
-                accumulate_edge(acc, ou + k * au + r * bu, ov + k * av + r * bv,
-                                ou + k * au + (r + 1) * bu, ov + k * av + (r + 1) * bv, -w)
+                edges[n, 0] = ou + k * au + r * bu
+                edges[n, 1] = ov + k * av + r * bv
+                edges[n, 2] = ou + k * au + (r + 1) * bu
+                edges[n, 3] = ov + k * av + (r + 1) * bv
+                edges[n, 4] = w
+                n += 1
     for k in range(trows + 1):
         for c in range(tcols):
             # horizontal grid line k, from (c, k) to (c + 1, k): top edge of texel row k,
@@ -272,8 +280,21 @@ def texture_accumulate(acc, texture, face, ou, ov, au, av, bu, bv):
             if k > 0:
                 w -= texture[k - 1, c] - face
             if w != 0.0:
-                accumulate_edge(acc, ou + c * au + k * bu, ov + c * av + k * bv,
-                                ou + (c + 1) * au + k * bu, ov + (c + 1) * av + k * bv, -w)
+                edges[n, 0] = ou + c * au + k * bu
+                edges[n, 1] = ov + c * av + k * bv
+                edges[n, 2] = ou + (c + 1) * au + k * bu
+                edges[n, 3] = ov + (c + 1) * av + k * bv
+                edges[n, 4] = w
+                n += 1
+    return edges[:n]
+
+
+@njit(cache=True)
+def texture_accumulate(acc, texture, face, ou, ov, au, av, bu, bv):
+    """Add the texture's weighted grid-line edges into ``acc`` (``ou, ov`` local to ``acc``)."""
+    edges = texture_edges(texture, face, ou, ov, au, av, bu, bv)
+    for i in range(edges.shape[0]):
+        accumulate_edge(acc, edges[i, 0], edges[i, 1], edges[i, 2], edges[i, 3], -edges[i, 4])
 
 
 @njit(cache=True)
@@ -570,29 +591,10 @@ def redraw_polygon(out, verts, old_pose, new_pose, cx, cy, inv_mm_per_px, face, 
 
 @njit(cache=True)
 def _texture_edge_intervals(iv, niv, y_lo, y_hi, texture, face, ou, ov, au, av, bu, bv):
-    trows, tcols = texture.shape
-    for r in range(trows):
-        for k in range(tcols + 1):
-            w = 0.0
-            if k > 0:
-                w += texture[r, k - 1] - face
-            if k < tcols:
-                w -= texture[r, k] - face
-            if w != 0.0:
-                _edge_intervals(iv, niv, y_lo, y_hi, ou + k * au + r * bu,
-                                ov + k * av + r * bv, ou + k * au + (r + 1) * bu,
-                                ov + k * av + (r + 1) * bv, SPARSE_MAX_PX)
-    for k in range(trows + 1):
-        for c in range(tcols):
-            w = 0.0
-            if k < trows:
-                w += texture[k, c] - face
-            if k > 0:
-                w -= texture[k - 1, c] - face
-            if w != 0.0:
-                _edge_intervals(iv, niv, y_lo, y_hi, ou + c * au + k * bu,
-                                ov + c * av + k * bv, ou + (c + 1) * au + k * bu,
-                                ov + (c + 1) * av + k * bv, SPARSE_MAX_PX)
+    edges = texture_edges(texture, face, ou, ov, au, av, bu, bv)
+    for i in range(edges.shape[0]):
+        _edge_intervals(iv, niv, y_lo, y_hi, edges[i, 0], edges[i, 1], edges[i, 2],
+                        edges[i, 3], SPARSE_MAX_PX)
 
 
 @njit(cache=True)
