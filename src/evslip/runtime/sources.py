@@ -304,6 +304,13 @@ class _QueueItem:
 _POLL_S = 0.1
 
 
+def check_stall_timeout(stall_timeout_s: float | None) -> None:
+    """A source's ``stall_timeout_s``: positive seconds, or ``None`` (only events close windows)."""
+    if stall_timeout_s is not None and not float(stall_timeout_s) > 0:
+        raise ConfigError(f"stall_timeout_s must be positive (or None: never), got "
+                          f"{stall_timeout_s!r}")
+
+
 class QueueSource:
     """A push source: producers call :meth:`put` from any thread; the pipeline iterates.
 
@@ -328,9 +335,7 @@ class QueueSource:
 
     def __init__(self, geometry: SensorGeometry, *, stall_timeout_s: float | None = 0.05,
                  maxsize: int = 0, metadata: dict | None = None) -> None:
-        if stall_timeout_s is not None and not float(stall_timeout_s) > 0:
-            raise ConfigError(f"stall_timeout_s must be positive (or None: never), got "
-                              f"{stall_timeout_s!r}")
+        check_stall_timeout(stall_timeout_s)
         if not isinstance(maxsize, int) or maxsize < 0:
             raise ConfigError(f"maxsize must be a non-negative integer, got {maxsize!r}")
         self.geometry = geometry
@@ -749,9 +754,7 @@ class DvNetworkSource(DvInputSource):
             raise ConfigError(f"the port of a DV network stream is 1..65535, got {port!r}")
         if not float(connect_timeout_s) > 0:
             raise ConfigError(f"connect_timeout_s must be positive, got {connect_timeout_s!r}")
-        if stall_timeout_s is not None and not float(stall_timeout_s) > 0:  # before connecting
-            raise ConfigError(f"stall_timeout_s must be positive (or None: never), got "
-                              f"{stall_timeout_s!r}")
+        check_stall_timeout(stall_timeout_s)  # (before connecting)
         dv = _dv.import_dv()
         where = _dv.format_address(host, port)
         address = _dv.resolve_host(host, port)
