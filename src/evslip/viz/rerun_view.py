@@ -1902,25 +1902,6 @@ def read_rrd_images(path: str | os.PathLike[str], entity: str = "events"
 
 
 # -- evslip view PATH ----------------------------------------------------------------------------
-def is_runlog(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` is an evslip run log (an HDF5 file with ``format = evslip-runlog``)."""
-    p = os.fspath(path)
-    if not os.path.isfile(p):
-        return False
-    with open(p, "rb") as fh:
-        if fh.read(8) != b"\x89HDF\r\n\x1a\n":
-            return False
-    import h5py
-
-    from evslip.runtime.runlog import FORMAT
-
-    try:
-        with h5py.File(p, "r") as fh:
-            return fh.attrs.get("format") == FORMAT
-    except OSError:
-        return False
-
-
 @dataclass(frozen=True)
 class DetectSettings:
     """The detection of ``evslip view`` for a recording or a simulator folder (as ``evslip
@@ -1958,9 +1939,9 @@ def view_path(path: str | os.PathLike[str], recording: Any, *,
         log_sim_folder(recording, folder, result, span_ms=span_ms)
         return {"kind": "simulation", **_result_summary(result),
                 "true_slip_onsets_us": list(folder.truth.get("slip_onsets_us") or [])}
-    if is_runlog(p):
-        from evslip.runtime.runlog import read_runlog
+    from evslip.runtime.runlog import is_runlog, read_runlog
 
+    if is_runlog(p):
         log = read_runlog(p)
         log_runlog(recording, log, span_ms=span_ms)
         return {"kind": "runlog", "windows": int(log.windows.size),
