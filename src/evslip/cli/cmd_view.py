@@ -16,23 +16,11 @@ from evslip.errors import ConfigError
 SPAN_MS = click.FloatRange(min=0.5, max=10_000.0)
 
 
-def web_url_message(viewer) -> str:
-    from evslip.viz import rerun_view as rv
-
-    return rv.web_viewer_message(viewer)
-
-
-def open_view(save: str | None, web: bool, *, truth: bool, name: str):
-    """The view's :class:`~evslip.viz.rerun_view.Destination` and the web viewer (or
-    ``None``) asked for by the flags; without --save and --web, the native viewer."""
-    from evslip.viz import rerun_view as rv
-
-    return rv.open_destination(save=save, web=web, name=name, truth=truth)
-
-
 def serve_until_ctrl_c(viewer) -> None:
     """Keep the web viewer up until Ctrl-C (it holds the data for the browser)."""
-    click.echo(web_url_message(viewer), err=True)
+    from evslip.viz import rerun_view as rv
+
+    click.echo(rv.web_viewer_message(viewer), err=True)
     click.echo("serving; Ctrl-C stops", err=True)
     try:
         viewer.process.wait()
@@ -83,7 +71,8 @@ def view(path, save_path, web, span_ms, approach, detector, preset, window_us, s
     if not truth and os.path.isdir(path):
         raise ConfigError(f"{path} is a folder but not an 'evslip simulate' output (events.h5 "
                           "and truth.npz expected)")
-    destination, viewer = open_view(save_path, web, truth=truth, name=str(path))
+    destination, viewer = rv.open_destination(save=save_path, web=web, name=str(path),
+                                              truth=truth)
     try:
         rec = destination.open()
         summary = rv.view_path(path, rec, settings=settings, span_ms=span_ms,
