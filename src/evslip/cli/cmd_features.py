@@ -55,8 +55,7 @@ def features(path: str, detector: str, preset: str | None, out: str | None, topi
     options = reader_options(on_unsorted, width, height, path=path, topic=topic,
                              columns=columns)
     run = functools.partial(label_recording, path, detector=detector, preset=preset,
-                            chunk_size=chunk_size, topic=topic, on_unsorted=on_unsorted,
-                            geometry=options.get("geometry"), columns=columns)
+                            chunk_size=chunk_size, reader_options=options)
     # Ctrl-C is taken between chunks; the labels are written as they are produced, aside, and
     # renamed into place once complete (an error or Ctrl-C leaves no file)
     with deferred_interrupts():

@@ -4,12 +4,11 @@ the speed, with memory one chunk's whatever the recording's length (``evslip fea
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 
-from evslip.core import SensorGeometry
 from evslip.features.factory import DETECTORS, make_detector
 from evslip.features.labels import LABEL_NAMES, count_labels
 from evslip.io import open_events
@@ -17,25 +16,20 @@ from evslip.io.atomic import check_interrupt
 
 
 def label_recording(path: str, *, detector: str, preset: str | None, chunk_size: int,
-                    topic: str | None = None, on_unsorted: str = "error",
-                    geometry: SensorGeometry | None = None, columns: str | None = None,
+                    reader_options: Mapping[str, Any] | None = None,
                     on_labels: Callable[[np.ndarray], None] | None = None) -> dict[str, Any]:
     """Run a detector over a recording chunk by chunk; a summary dict.
 
     Only the counts are kept: each chunk's labels go to ``on_labels`` (e.g.
-    :meth:`evslip.io.labels.LabelsFile.append`) and are let go, so memory is one chunk's whatever the
-    recording's length. A Ctrl-C inside :func:`~evslip.io.atomic.deferred_interrupts` is
-    taken between chunks. ``on_unsorted`` and ``geometry`` go to the reader; with
-    ``on_unsorted="drop"`` the labels are those of the events kept and the summary counts the
-    dropped ones in ``dropped``.
+    :meth:`evslip.io.labels.LabelsFile.append`) and are let go, so memory is one chunk's
+    whatever the recording's length. A Ctrl-C inside
+    :func:`~evslip.io.atomic.deferred_interrupts` is taken between chunks. ``reader_options``
+    go to :func:`evslip.io.open_events` (``topic``, ``columns``, ``geometry``,
+    ``on_unsorted``...); with ``on_unsorted="drop"`` the labels are those of the events kept
+    and the summary counts the dropped ones in ``dropped``.
     """
-    options: dict[str, Any] = {} if topic is None else {"topic": topic}
-    if columns is not None:
-        options["columns"] = columns
-    if geometry is not None:
-        options["geometry"] = geometry
-    if on_unsorted != "error":
-        options["on_unsorted"] = on_unsorted
+    options = dict(reader_options or {})
+    on_unsorted = options.get("on_unsorted", "error")
     counts = dict.fromkeys(LABEL_NAMES, 0)
     n = 0
     with open_events(path, chunk_size=chunk_size, **options) as stream:
