@@ -27,11 +27,13 @@ processes share the two cores.
 
 ``--view`` measures the live Rerun view instead (issue 18, docs/benchmarks/view.md): the same
 replays with and without :func:`evslip.viz.rerun_view.watch` (the view saving to a temporary
-.rrd, its logging in its own thread), runs alternated, the loop's wall time per window measured
-around the call the runner makes (the view's hooks included), then a real-time replay's
-window-end -> result latency with and without it. Target: p99 within 5 %.
+.rrd, its logging in its own process), runs alternated, the loop's wall time per window measured
+around the call the runner makes (the view's hooks included), then ``--pairs`` alternated
+real-time replays' window-end -> result latency with and without it, at the normal policy and
+at ``SCHED_FIFO`` (medians, with a bootstrap interval of their difference). Target: p99
+within 5 %.
 
-Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N] [--view]``
+Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N] [--view [--pairs N]]``
 """
 
 from __future__ import annotations
@@ -241,29 +243,70 @@ def view_pair(args) -> None:
                           f"{(f['cpu99'] / base['cpu99'] - 1) * 100:>+8.1f}%") if v else "")
                     print(f"{name:<34}{label:<16}{'on' if v else 'off':<6}{f['wall50']:>8.1f}"
                           f"{f['wall99']:>8.1f}{f['cpu50']:>8.1f}{f['cpu99']:>8.1f}{d}")
-        # Real-time replay: the latency from each window's end to its result.
+        # Real-time replays: the latency from each window's end to its result.
         name, ea, _ = streams[0]
-        task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
-        lat99: dict[bool, list[float]] = {False: [], True: []}
-        for _ in range(args.repeat):
+        for policy in ("normal", "fifo"):
+            realtime_pairs(ea, name, tmp, args.pairs, policy)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+def _median_difference_interval(off: np.ndarray, on: np.ndarray, *, n: int = 4000,
+                                level: float = 0.9) -> tuple[float, float]:
+    """Bootstrap interval of median(on) - median(off) (resampling each side, seeded)."""
+    rng = np.random.default_rng(18)
+    d = (np.median(rng.choice(on, (n, on.size)), axis=1)
+         - np.median(rng.choice(off, (n, off.size)), axis=1))
+    lo, hi = np.percentile(d, [(1 - level) / 2 * 100, (1 + level) / 2 * 100])
+    return float(lo), float(hi)
+
+
+def realtime_pairs(ea: EventArray, name: str, tmp: str, pairs: int, policy: str) -> None:
+    """``pairs`` real-time replays (``speed=1``) without and with the view, alternated, at the
+    normal policy or at ``SCHED_FIFO`` 10 (``chrt -f 10``, as docs/runtime.md advises for the
+    robot; skipped where not permitted; the view process leaves it, see
+    ``evslip.viz.view_process.normal_scheduling``). The p99 of one ~2.4 s replay moves by tens
+    of us from run to run on a shared machine, so the figures are the medians over the pairs,
+    with a bootstrap interval of their difference."""
+    before = os.sched_getscheduler(0)
+    if policy == "fifo":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        except (AttributeError, OSError) as exc:
+            print(f"real-time replays at SCHED_FIFO skipped: {exc}")
+            return
+    task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
+    p99: dict[bool, list[float]] = {False: [], True: []}
+    misses: dict[bool, list[int]] = {False: [], True: []}
+    dropped = 0
+    try:
+        for _ in range(pairs):
             for with_view in (False, True):
                 pipeline = Pipeline(task, geometry=ea.geometry)
-                target, rec = pipeline, None
+                target = pipeline
                 if with_view:
-                    target, rec = _viewed(pipeline, ea, tmp)
-                report = run(ReplaySource(ea, speed=1.0, window_us=500), target)
-                s = pipeline.latency.summary()
-                lat99[with_view].append(s.to_dict()["latency"]["p99_us"])
-                extra = (f"; view dropped {sum(target.view_report['dropped'].values())}"
-                         if with_view else "")
-                print(f"real-time replay ({name}, feature/harris, speed 1, view "
-                      f"{'on' if with_view else 'off'}, {report.wall_s:.2f} s): "
-                      f"{s.describe()}{extra}")
-        off, on = min(lat99[False]), min(lat99[True])
-        print(f"real-time window end -> result p99, minimum of {args.repeat}: view off "
-              f"{off:.1f} us, on {on:.1f} us ({(on / off - 1) * 100:+.1f}%); medians "
-              f"{float(np.median(lat99[False])):.1f} / {float(np.median(lat99[True])):.1f} us")
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+                    target, _ = _viewed(pipeline, ea, tmp)
+                run(ReplaySource(ea, speed=1.0, window_us=500), target)
+                summary = pipeline.latency.summary()
+                p99[with_view].append(summary.to_dict()["latency"]["p99_us"])
+                misses[with_view].append(summary.deadline_misses)
+                n_windows = len(pipeline.latency.latency_us)
+                if with_view:
+                    dropped += sum(target.view_report["dropped"].values())
+    finally:
+        if policy == "fifo":
+            os.sched_setscheduler(0, before, os.sched_param(0))
+    off, on = np.array(p99[False]), np.array(p99[True])
+    lo, hi = _median_difference_interval(off, on)
+    m_off = float(np.median(off))
+    print(f"real-time window end -> result p99 ({name}, feature/harris, {policy} policy, "
+          f"{pairs} alternated pairs; view dropped {dropped}):")
+    print(f"  off: {' '.join(f'{v:.0f}' for v in off)} us")
+    print(f"  on:  {' '.join(f'{v:.0f}' for v in on)} us")
+    print(f"  median off {m_off:.1f} us, on {float(np.median(on)):.1f} us: "
+          f"{(np.median(on) / m_off - 1) * 100:+.1f}% (90% interval {lo / m_off * 100:+.0f}% "
+          f"to {hi / m_off * 100:+.0f}%); min {off.min():.0f} / {on.min():.0f} us; deadline "
+          f"misses (> 500 us) median {float(np.median(misses[False])):.0f} / "
+          f"{float(np.median(misses[True])):.0f} of {n_windows} windows")
 
 
 def main() -> None:
@@ -272,6 +315,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="runs per row (the minimum is kept)")
     ap.add_argument("--view", action="store_true",
                     help="with / without the live Rerun view (docs/benchmarks/view.md)")
+    ap.add_argument("--pairs", type=int, default=10,
+                    help="--view: real-time replays without / with the view per policy")
     args = ap.parse_args()
     if args.view:
         view_pair(args)

@@ -109,7 +109,12 @@ def test_live_view_of_simulated_lift_slip_equals_its_run_log(live_lift_slip):
     assert true_starts and true_starts[0] <= starts[0]
     t_act, actual = sc["force/actual"]
     assert actual[t_act > log.commands["t_us"][ok][-1] + 200_000].min() > sent[0]
-    assert {"ft/fx", "ft/fy", "ft/fz", "truth/displacement_mm", "latency/processing_us"} <= set(sc)
+    assert {"ft/fx", "ft/fy", "ft/fz", "torque/tx", "torque/ty", "torque/tz",
+            "truth/displacement_mm", "latency/processing_us"} <= set(sc)
+    # the F/T as the run log has it, forces and torques
+    for axis, entity in (("fx", "ft/fx"), ("tz", "torque/tz")):
+        t_ft, v_ft = sc[entity]
+        np.testing.assert_allclose(v_ft, log.wrench[axis])
     # the event images: one per 20 ms of event time, with features, and the marker's outline
     images = rv.read_rrd_images(out / "live.rrd")
     assert len(images) == 80  # 1.6 s / 20 ms
@@ -186,3 +191,38 @@ def test_view_of_the_real_bag_equals_evslip_detect(shared_data, tmp_path):
     _check_detect(sc, rv.read_rrd_states(rrd), doc, windows, origin_us=doc["origin_us"])
     images = rv.read_rrd_images(rrd)
     assert images and images[0][1].shape == (480, 640)  # the Prophesee sensor's size
+
+
+def test_view_of_a_recording_streams_it_and_draws_what_the_whole_array_draws(tmp_path):
+    """``evslip view FILE`` reads the recording chunk by chunk (twice: the detection, then
+    the events with their labels), never whole; its event images equal those of the whole
+    array logged at once, pixel for pixel, whatever the chunk size."""
+    from evslip.core import EVENT_DTYPE, EventArray, SensorGeometry
+    from evslip.detection.pipeline import detect
+    from evslip.io import write_events
+
+    rng = np.random.default_rng(11)
+    geom = SensorGeometry(64, 48)
+    ev = np.zeros(60_000, dtype=EVENT_DTYPE)
+    ev["t"] = np.sort(rng.integers(0, 1_500_000, ev.size))
+    ev["x"], ev["y"] = rng.integers(0, 64, ev.size), rng.integers(0, 48, ev.size)
+    ev["p"] = rng.integers(0, 2, ev.size)
+    path = tmp_path / "rec.h5"
+    write_events(path, EventArray(ev, geom))
+    whole = tmp_path / "whole.rrd"
+    result = detect(EventArray(ev, geom), approach="feature", sampling=(0.0, 1.0))
+    rec = rv.open_recording(save=whole)
+    rv.log_detection(rec, EventArray(ev, geom), result)
+    rec.disconnect()
+    expected = rv.read_rrd_images(whole)
+    assert len(expected) == 75  # (1.5 s of 20 ms images)
+    for chunk_size in (777, 1 << 20):
+        streamed = tmp_path / f"streamed{chunk_size}.rrd"
+        rec = rv.open_recording(save=streamed)
+        summary = rv.view_path(path, rec, reader_options={"chunk_size": chunk_size})
+        rec.disconnect()
+        assert summary["windows"] == result.windows.n_windows
+        got = rv.read_rrd_images(streamed)
+        assert [t for t, _ in got] == [t for t, _ in expected]
+        for (_, a), (_, b) in zip(got, expected, strict=True):
+            np.testing.assert_array_equal(a, b)

@@ -13,7 +13,6 @@ import pickle
 import socket
 import subprocess
 import sys
-from multiprocessing.connection import Connection
 
 import numpy as np
 import pytest
@@ -45,12 +44,18 @@ def _start():
                                pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL,
                                stderr=subprocess.PIPE)
     theirs.close()
-    return process, Connection(ours.detach())
+    ours.settimeout(60)
+    return process, ours
 
 
-def _answer(conn: Connection) -> dict:
-    assert conn.poll(60), "the view process did not answer"
-    return json.loads(conn.recv_bytes().decode("utf-8"))
+def _answer(sock: socket.socket) -> dict:
+    header, _ = rv._recv_message(sock, 0)
+    return header
+
+
+def _frame(data: bytes) -> bytes:
+    """``data`` as one frame of the wire (its 8-byte length first)."""
+    return rv._LENGTH.pack(len(data)) + data
 
 
 def _exchange(*messages: bytes | dict) -> list[dict]:
@@ -64,7 +69,7 @@ def _exchange(*messages: bytes | dict) -> list[dict]:
                 rv._send_message(conn, m)
                 answers.append(_answer(conn))
             else:
-                conn.send_bytes(m)
+                conn.sendall(_frame(m))
         answers.append(_answer(conn))
         assert process.wait(60) == 1
     finally:
@@ -103,7 +108,7 @@ def test_a_malformed_batch_ends_the_view_with_a_clear_error(tmp_path, bad, reaso
     marker = tmp_path / "ran"
     # (b"abc": a buffer, for the headers that announce one)
     ready, answer = _exchange(_init(tmp_path), bad(marker), b"abc")
-    assert ready == {"type": "ready", "error": None, "buffers": []}
+    assert ready == {"type": "ready", "error": None, "priority": "normal", "buffers": []}
     assert answer["type"] == "done"
     assert answer["error"].startswith("message 1: malformed view message: ")
     assert reason in answer["error"]
@@ -111,11 +116,64 @@ def test_a_malformed_batch_ends_the_view_with_a_clear_error(tmp_path, bad, reaso
 
 
 def test_read_answer_refuses_a_pickled_answer():
-    a, b = socket.socketpair()
-    ours, theirs = Connection(a.detach()), Connection(b.detach())
-    theirs.send(("done", None))  # multiprocessing's pickled send
+    ours, theirs = socket.socketpair()
+    theirs.sendall(_frame(pickle.dumps(("done", None))))
     with pytest.raises(EventFormatError, match="not a JSON header"):
         rv._read_answer(ours, "done")
+    ours.close()
+    theirs.close()
+
+
+def test_a_length_beyond_the_limits_is_refused_before_it_is_read():
+    """A corrupt length never makes the reader allocate it: a header over MAX_HEADER_BYTES
+    and a buffer over MAX_BUFFER_BYTES are refused from their length alone."""
+    ours, theirs = socket.socketpair()
+    theirs.sendall(rv._LENGTH.pack(rv.MAX_HEADER_BYTES + 1))
+    with pytest.raises(EventFormatError, match="a header longer than"):
+        rv._recv_message(ours, 3)
+    header = json.dumps({"type": "batch", "buffers": [rv.MAX_BUFFER_BYTES + 1]}).encode()
+    theirs.sendall(_frame(header))
+    with pytest.raises(EventFormatError, match="'buffers' must be a list of byte lengths"):
+        rv._recv_message(ours, 4)
+    ours.close()
+    theirs.close()
+
+
+def test_the_outbox_never_waits_and_its_frames_arrive_whole_and_in_order():
+    """The loop's side of the wire: with nobody reading, pump() writes what the socket takes
+    (at most its limit per call) and returns False, never blocking; once the reader reads, a
+    message with an 8 MiB buffer and a buffer gathered from pieces (never joined on the way
+    out), then a second message, arrive whole and in order."""
+    import threading
+
+    ours, theirs = socket.socketpair()
+    ours.settimeout(0.0)
+    outbox = rv._Outbox(ours)
+    big = np.arange(1 << 20, dtype=np.int64)  # 8 MiB: more than any socket buffer takes
+    pieces = [b"ab", b"", b"cde", bytes(range(200))]
+    outbox.put(rv._frames({"type": "batch", "n": 1}, [big, rv._Gathered(pieces)]))
+    outbox.put(rv._frames({"type": "end"}))
+    total = sum(len(f) for f in outbox.pending)
+    assert outbox.pump(1000) is False  # (its limit)
+    assert total - sum(len(f) for f in outbox.pending) == 1000
+    assert outbox.pump() is False and outbox.pending  # (the socket's buffer is full)
+    got: list = []
+
+    def read() -> None:
+        theirs.settimeout(60)
+        got.append(rv._recv_message(theirs, 0))
+        got.append(rv._recv_message(theirs, 1))
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    outbox.drain(60)
+    reader.join(60)
+    (h1, (b1, b2)), (h2, none) = got
+    assert h1["n"] == 1 and h1["buffers"] == [big.nbytes, 205]
+    assert h2["type"] == "end" and none == []
+    assert np.array_equal(np.frombuffer(b1, dtype=np.int64), big)
+    assert bytes(b2) == b"".join(pieces)
+    assert not outbox.pending and outbox.pump() is True
     ours.close()
     theirs.close()
 
@@ -140,9 +198,13 @@ def test_a_batch_round_trips_through_its_header_and_buffers():
                "thresholds": [rv.ThresholdRow(1000, 3.0, 1.0, float("nan"), 0.1, 1.0)],
                "commands": [(1500, 42.5)], "finish": True, "dropped": 3}
     header, buffers = rv._encode_batch(payload)
-    wire = json.loads(json.dumps({**header, "buffers": [memoryview(b).nbytes for b in buffers]},
-                                 allow_nan=False))
-    raw = rv._decode_batch(wire, [memoryview(b).cast("B").tobytes() for b in buffers], 1)
+    ours, theirs = socket.socketpair()
+    rv._send_message(ours, header, buffers)  # (a few kB: the socket's buffer takes it)
+    theirs.settimeout(60)
+    wire, received = rv._recv_message(theirs, 1)
+    ours.close()
+    theirs.close()
+    raw = rv._decode_batch(wire, received, 1)
     cooked = rv._cook(raw)
     assert np.array_equal(cooked["events"][0], ev) and np.array_equal(cooked["events"][1], lab)
     assert np.array_equal(cooked["ft"], ft)

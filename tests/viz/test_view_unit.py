@@ -5,6 +5,7 @@ own reader (no window, no browser)."""
 
 from __future__ import annotations
 
+import os
 import socket
 import sys
 import urllib.request
@@ -166,9 +167,14 @@ def test_web_viewer_serves_on_localhost_only():
 
 def test_view_process_runs_at_idle_priority_and_from_an_unguarded_script(tmp_path):
     """The view process is a plain ``python -m`` child (a script without a main guard works:
-    multiprocessing's spawn would have run it again), every thread at nice 19 once open."""
+    multiprocessing's spawn would have run it again), every thread at ``SCHED_IDLE`` once
+    open (``nice 19`` where it could not leave that policy again), and the whole run is in
+    its file."""
     import subprocess
 
+    from evslip.viz import priority
+
+    expected = "idle" if priority.can_leave_idle() else "nice 19"
     script = tmp_path / "unguarded.py"
     script.write_text(f"""
 import os, numpy as np
@@ -187,9 +193,11 @@ ev["x"] = rng.integers(0, 24, ev.size); ev["y"] = rng.integers(0, 18, ev.size)
 ev["p"] = rng.integers(0, 2, ev.size)
 task = TaskScript(approach="baseline", sampling_us=100000, grasp_us=0)
 view = rv.RerunView(rv.Destination(save={str(tmp_path / 'v.rrd')!r}), geom, window_us=500,
-                    queue_size=1 << 16)  # (low priority: ~0.1 s of its CPU time is needed)
+                    queue_size=1 << 16)  # (the whole run: its items wait in the queue)
 tids = os.listdir(f"/proc/{{view._process.pid}}/task")
+print("priority", view.priority)
 print("nice", sorted({{os.getpriority(os.PRIO_PROCESS, int(t)) for t in tids}}))
+print("idle", sorted({{os.sched_getscheduler(int(t)) == os.SCHED_IDLE for t in tids}}))
 watched = rv.watch(Pipeline(task, geometry=geom), view)
 report = run(ReplaySource(EventArray(ev, geom), window_us=500), watched)
 print("status", report.status, watched.view_report)
@@ -199,6 +207,100 @@ print("status", report.status, watched.view_report)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "status complete {'dropped': {'events': 0, 'windows': 0, 'ft': 0, 'truth': 0}, " \
            "'error': None}" in out.stdout
+    assert f"priority {expected}" in out.stdout, out.stdout
     assert "nice [19]" in out.stdout, out.stdout  # every thread, Rerun's too
+    assert f"idle [{expected == 'idle'}]" in out.stdout, out.stdout
     counts = rv.read_rrd_scalars(tmp_path / "v.rrd")["counts/raw/count"]
     assert counts[0].size == 799 and counts[1].sum() > 0
+
+
+def test_lift_brings_an_idle_view_process_back_to_the_normal_policy():
+    """At the end of a run the loop's process lifts the view process from ``SCHED_IDLE`` to
+    the normal policy (nice 19 kept): at the idle policy, behind busy cores, it would get
+    almost no CPU to finish its file. Every thread, those it started after lowering too."""
+    import subprocess
+
+    from evslip.viz import priority
+
+    if not priority.can_leave_idle():
+        pytest.skip("this process may not leave SCHED_IDLE (no CAP_SYS_NICE, RLIMIT_NICE 0)")
+    child = subprocess.Popen([sys.executable, "-c", """
+import sys, threading, time
+from evslip.viz import priority
+print(priority.lowest_priority(), flush=True)
+threading.Thread(target=time.sleep, args=(60,), daemon=True).start()  # (started after)
+print("thread", flush=True)
+sys.stdin.read()
+"""], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "idle"
+        assert child.stdout.readline().strip() == "thread"
+        tids = [int(t) for t in os.listdir(f"/proc/{child.pid}/task")]
+        assert len(tids) >= 2
+        assert {os.sched_getscheduler(t) for t in tids} == {os.SCHED_IDLE}
+        priority.lift(child.pid)
+        assert {os.sched_getscheduler(t) for t in tids} == {os.SCHED_OTHER}
+        assert {os.getpriority(os.PRIO_PROCESS, t) for t in tids} == {19}
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_a_view_process_started_by_a_real_time_loop_leaves_the_real_time_policy(tmp_path):
+    """A node run with ``chrt -f`` (as docs/ros2.md advises) passes SCHED_FIFO on to its
+    children: the view process goes back to the normal policy at once, whatever priority it
+    takes then (at FIFO it would be the loop's equal, and could hold a core from it)."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["chrt", "-f", "1", sys.executable, "-c", f"""
+import os
+from evslip.core import SensorGeometry
+from evslip.viz import rerun_view as rv
+print(os.sched_getscheduler(0) == os.SCHED_FIFO, flush=True)
+view = rv.RerunView(rv.Destination(save={str(tmp_path / 'v.rrd')!r}), SensorGeometry(24, 18),
+                    window_us=500, low_priority=False)  # (idle would also end FIFO)
+tids = os.listdir(f"/proc/{{view._process.pid}}/task")
+print(sorted({{os.sched_getscheduler(int(t)) == os.SCHED_FIFO for t in tids}}), flush=True)
+print(view.close())
+"""], capture_output=True, text=True, timeout=60)
+    except FileNotFoundError:
+        pytest.skip("no chrt")
+    if out.returncode != 0 and "failed to set pid" in out.stderr:
+        pytest.skip("this process may not use SCHED_FIFO")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[:2] == ["True", "[False]"], out.stdout
+
+
+def test_a_stopped_view_process_never_holds_up_the_loop(tmp_path):
+    """The view process frozen (SIGSTOP) for the whole run: the loop still processes every
+    window, as fast as without a view; the view's queues fill and drop, counted; once it
+    runs again, closing writes what it holds and the file has the windows it was given."""
+    import signal
+
+    from evslip.core import EventArray
+    from evslip.runtime.pipeline import Pipeline
+    from evslip.runtime.sources import ReplaySource
+    from evslip.runtime.stages import TaskScript
+
+    ev, _ = _events(1_600_000, seed=5, t_max=4_000_000)  # 8000 windows, 21 MB of events
+    task = TaskScript(approach="baseline", sampling_us=100_000, grasp_us=0)
+    pipeline = Pipeline(task, geometry=GEOM)
+    view = rv.RerunView(rv.Destination(save=str(tmp_path / "v.rrd")), GEOM,
+                        window_us=task.window_us, queue_size=1000, flush_s=0.01)
+    watched = rv.watch(pipeline, view)
+    os.kill(view._process.pid, signal.SIGSTOP)
+    try:  # (the runner's loop, without its close: that waits for the view to finish)
+        for packet in ReplaySource(EventArray(ev, GEOM), window_us=task.window_us):
+            watched.feed(packet.events, until_us=packet.until_us)
+    finally:
+        os.kill(view._process.pid, signal.SIGCONT)
+    watched.finish()
+    watched.close()
+    assert pipeline.n_windows == 7999  # every window processed (the last, cut short, is not)
+    dropped = watched.view_report["dropped"]
+    assert watched.view_report["error"] is None
+    assert dropped["events"] > 0 and dropped["windows"] > 0
+    counts = rv.read_rrd_scalars(tmp_path / "v.rrd")["counts/raw/count"]
+    # (a dropped step is a window, or a step with a stage change and no window)
+    assert 0 < counts[0].size < 7999 <= counts[0].size + dropped["windows"] <= 8001

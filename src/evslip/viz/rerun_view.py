@@ -26,11 +26,13 @@ task's origin), and ``window``, the window index, on the per-window series.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import os
 import shutil
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -87,6 +89,8 @@ ENTITIES: dict[str, str] = {
     "force/commands": "grip commands sent (points, %)",
     "force/actual": "actual grip force (simulation truth, %)",
     "ft/fx": "F/T force x (N)", "ft/fy": "F/T force y (N)", "ft/fz": "F/T force z (N)",
+    "torque/tx": "F/T torque x (N m)", "torque/ty": "F/T torque y (N m)",
+    "torque/tz": "F/T torque z (N m)",
     "truth/displacement_mm": "true slip displacement of the marker since the start (mm)",
     "latency/processing_us": "processing time per window (us)",
     "latency/latency_us": "window end to result latency (us; real-time sources only)",
@@ -135,10 +139,12 @@ def blueprint(*, truth: bool = False, ft: bool = True, latency: bool = True,
     if ft:
         lower.append(rrb.TimeSeriesView(origin="ft", name="F/T force (N)", plot_legend=legend,
                                         time_ranges=ranges))
+        lower.append(rrb.TimeSeriesView(origin="torque", name="F/T torque (N m)",
+                                        plot_legend=legend, time_ranges=ranges))
     if latency:
         lower.append(rrb.TimeSeriesView(origin="latency", name="loop latency (us)",
                                         plot_legend=legend, time_ranges=ranges))
-    right = rrb.Vertical(*counts, rrb.Tabs(*lower, name="force / F/T / latency"),
+    right = rrb.Vertical(*counts, rrb.Tabs(*lower, name="force / F/T / torque / latency"),
                          row_shares=[1, 1, 1, 1.4])
     left = rrb.Vertical(
         rrb.Spatial2DView(origin="events", name="events: corner red, edge yellow, flat blue "
@@ -445,8 +451,10 @@ class _Logger:
         rec.log("truth/displacement_mm", rr.SeriesLines(colors=[TRUE_SLIP_COLOUR], widths=[1.5],
                                                         names="true slip displacement (mm)"),
                 static=True)
-        for axis, col in (("fx", (230, 80, 80)), ("fy", (80, 200, 80)), ("fz", (90, 140, 255))):
-            rec.log(f"ft/{axis}", rr.SeriesLines(colors=[col], names=f"F{axis[1]} (N)"),
+        for axis, col in (("x", (230, 80, 80)), ("y", (80, 200, 80)), ("z", (90, 140, 255))):
+            rec.log(f"ft/f{axis}", rr.SeriesLines(colors=[col], names=f"F{axis} (N)"),
+                    static=True)
+            rec.log(f"torque/t{axis}", rr.SeriesLines(colors=[col], names=f"T{axis} (N m)"),
                     static=True)
         rec.log("latency/processing_us", rr.SeriesLines(colors=[(180, 180, 180)],
                                                         names="processing (us)"), static=True)
@@ -595,6 +603,8 @@ class _Logger:
         self._origin(int(t[0]))
         for axis in ("fx", "fy", "fz"):
             self._send(f"ft/{axis}", t, rows[axis])
+        for axis in ("tx", "ty", "tz"):  # (N m: a panel of their own, ~100x smaller)
+            self._send(f"torque/{axis}", t, rows[axis])
 
     def truth(self, rows: np.ndarray, episodes: list[Mapping[str, Any]] | None = None) -> None:
         """Rows of :data:`evslip.sim.truth.TRUTH_DTYPE`. The true-slip lane follows their
@@ -661,9 +671,10 @@ class Destination:
                               name=self.name, truth=self.truth)
 
 
-def _new_round() -> tuple[dict[str, deque], deque]:
-    """Fresh queues: one per stream, and one for the event chunks' labels."""
-    return {k: deque() for k in ("events", "windows", "ft", "truth")}, deque()
+def _new_round() -> tuple[dict[str, deque], deque, list[int]]:
+    """Fresh queues: one per stream, one for the event chunks' labels, and the number of
+    windows queued (the window queue holds ranges of them)."""
+    return {k: deque() for k in ("events", "windows", "ft", "truth")}, deque(), [0]
 
 
 def _cook(raw: Mapping[str, Any]) -> dict[str, Any]:
@@ -716,46 +727,139 @@ def _apply(raw: Mapping[str, Any], lg: _Logger) -> None:
 
 
 # -- the view process's messages: a JSON header, then raw buffers (no pickle) -----------------
-# Every message is one ``Connection.send_bytes``: a header (strict JSON, UTF-8: an object with
-# ``type`` and ``buffers``, the byte lengths of the raw buffers that follow, one message each),
-# then those buffers. Types: ``init`` (the destination and the logger's settings), ``batch``
-# (arrays as ``{"buffer": i, "dtype": ..., "shape": [...]}`` specs into the buffers; numbers,
-# strings and lists otherwise), ``end``; the view process answers ``ready`` and ``done``
-# (``error``: null or its text). The view process never unpickles or evaluates anything: a
-# message that is not such a header is refused (:class:`EventFormatError`) and the process ends.
+# A message is frames on a stream socket, each an 8-byte big-endian length and that many
+# bytes: first the header (strict JSON, UTF-8: an object with ``type`` and ``buffers``, the
+# byte lengths of the raw buffers that follow, a frame each), then those buffers. Types:
+# ``init`` (the destination and the logger's settings), ``batch`` (arrays as ``{"buffer": i,
+# "dtype": ..., "shape": [...]}`` specs into the buffers; numbers, strings and lists
+# otherwise), ``end``; the view process answers ``ready`` and ``done`` (``error``: null or its
+# text). The view process never unpickles or evaluates anything: a message that is not such a
+# header is refused (:class:`EventFormatError`) and the process ends.
 
 #: Largest header the view process reads (a batch's header is a few kB; 16 MiB is far beyond
 #: any, and bounds what a corrupt length could make it allocate).
 MAX_HEADER_BYTES = 1 << 24
+#: Largest buffer it reads (a batch's event bytes: 13 B per event, so 1 GiB is ~80 M events
+#: in one flush period, far beyond any camera's rate).
+MAX_BUFFER_BYTES = 1 << 30
 _MESSAGE_TYPES = ("init", "batch", "end", "ready", "done")
+_LENGTH = struct.Struct("!Q")
 
 
-def _send_message(conn: Any, header: Mapping[str, Any], buffers: Iterable[Any] = (),
-                  pause: Any = None) -> None:
-    """Write one message (``pause`` is called before each write: the sender thread yields
-    the interpreter there)."""
-    views = [memoryview(b).cast("B") for b in buffers]
+class _Gathered:
+    """Byte strings that go as one buffer, written one after the other (a gathered write):
+    the sender never joins them (a join of a batch's event bytes, ~0.7 MB at 200 k ev/s,
+    took 0.3-0.9 ms on the loop's thread, mostly the fresh pages of its result)."""
+
+    __slots__ = ("pieces", "nbytes")
+
+    def __init__(self, pieces: list[bytes]) -> None:
+        self.pieces = pieces
+        self.nbytes = sum(map(len, pieces))
+
+
+def _frames(header: Mapping[str, Any], buffers: Iterable[Any] = ()) -> list[Any]:
+    """One message as the byte strings to write, in order (the buffers not copied; each a
+    ``bytes`` or a byte-format ``memoryview``, so ``len`` is its size)."""
+    views = [b if isinstance(b, _Gathered) else memoryview(b).cast("B") for b in buffers]
     data = json.dumps({**header, "buffers": [v.nbytes for v in views]}, allow_nan=False,
                       separators=(",", ":")).encode("utf-8")
-    for piece in (data, *views):
-        if pause is not None:
-            pause()
-        conn.send_bytes(piece)
+    frames: list[Any] = [_LENGTH.pack(len(data)) + data]
+    for v in views:
+        frames.append(_LENGTH.pack(v.nbytes))
+        if isinstance(v, _Gathered):
+            frames += v.pieces
+        else:
+            frames.append(v)
+    return frames
+
+
+def _send_message(sock: socket.socket, header: Mapping[str, Any],
+                  buffers: Iterable[Any] = ()) -> None:
+    """Write one message (blocking, or within the socket's timeout)."""
+    for frame in _frames(header, buffers):
+        sock.sendall(frame)
+
+
+class _Outbox:
+    """Frames on their way to a non-blocking socket: :meth:`pump` writes what the socket
+    takes now and returns, so the loop's thread that calls it never waits for the reader."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+        self.pending: deque = deque()
+
+    def put(self, frames: list[Any]) -> None:
+        self.pending.extend(frames)
+
+    def pump(self, limit_bytes: float = math.inf) -> bool:
+        """Write what the socket takes without waiting, at most ``limit_bytes`` (gathered
+        writes: one system call for up to 512 pieces); ``True`` once nothing is pending.
+        Raises the socket's :class:`OSError` (the reader is gone)."""
+        pending = self.pending
+        budget = limit_bytes
+        while pending and budget > 0:
+            batch, size = [], 0
+            for piece in itertools.islice(pending, 0, 512):
+                batch.append(piece)
+                size += len(piece)
+                if size >= budget:
+                    break
+            if size > budget:  # (the last piece in part)
+                last = batch[-1]
+                batch[-1] = memoryview(last)[:len(last) - int(size - budget)]
+            try:
+                n = self.sock.sendmsg(batch)
+            except BlockingIOError:
+                return False
+            budget -= n
+            while n:
+                head = pending[0]
+                if n >= len(head):
+                    n -= len(head)
+                    pending.popleft()
+                else:
+                    pending[0] = memoryview(head)[n:]
+                    n = 0
+        return not pending
+
+    def drain(self, timeout_s: float) -> None:
+        """Write everything pending, waiting at most ``timeout_s`` (:class:`TimeoutError`)."""
+        self.sock.settimeout(timeout_s)
+        try:
+            while self.pending:
+                self.sock.sendall(self.pending.popleft())
+        finally:
+            self.sock.settimeout(0.0)
+
+
+def _recv_exact(sock: socket.socket, n: int) -> bytearray:
+    buf = bytearray(n)
+    view = memoryview(buf)
+    got = 0
+    while got < n:
+        k = sock.recv_into(view[got:])
+        if k == 0:
+            raise EOFError(f"the socket closed {got} bytes into a {n}-byte frame")
+        got += k
+    return buf
+
+
+def _recv_length(sock: socket.socket) -> int:
+    return _LENGTH.unpack(bytes(_recv_exact(sock, _LENGTH.size)))[0]
 
 
 def _refuse(index: int, what: str) -> EventFormatError:
     return EventFormatError(f"malformed view message: {what}", message_index=index)
 
 
-def _recv_message(conn: Any, index: int) -> tuple[dict[str, Any], list[bytes]]:
+def _recv_message(sock: socket.socket, index: int) -> tuple[dict[str, Any], list[Any]]:
     """Read one message: ``(header, buffers)``; :class:`EventFormatError` (naming message
     ``index``) when it is not a strict-JSON header of a known type with its buffers."""
-    try:
-        data = conn.recv_bytes(MAX_HEADER_BYTES)
-    except OSError as exc:
-        if "bad message length" in str(exc):
-            raise _refuse(index, f"a header longer than {MAX_HEADER_BYTES} bytes") from None
-        raise
+    n = _recv_length(sock)
+    if n > MAX_HEADER_BYTES:
+        raise _refuse(index, f"a header longer than {MAX_HEADER_BYTES} bytes ({n})")
+    data = _recv_exact(sock, n)
 
     def no_constant(name: str) -> None:  # NaN / Infinity: not strict JSON
         raise ValueError(f"{name} is not strict JSON")
@@ -768,14 +872,16 @@ def _recv_message(conn: Any, index: int) -> tuple[dict[str, Any], list[bytes]]:
     if not isinstance(header, dict) or header.get("type") not in _MESSAGE_TYPES:
         raise _refuse(index, f"not an object with a type of {', '.join(_MESSAGE_TYPES)}")
     lengths = header.get("buffers")
-    if not (isinstance(lengths, list) and all(_is_int(n) and n >= 0 for n in lengths)):
-        raise _refuse(index, "'buffers' must be a list of byte lengths")
+    if not (isinstance(lengths, list) and all(_is_int(n) and 0 <= n <= MAX_BUFFER_BYTES
+                                              for n in lengths)):
+        raise _refuse(index, f"'buffers' must be a list of byte lengths up to "
+                             f"{MAX_BUFFER_BYTES}")
     buffers = []
     for k, n in enumerate(lengths):
-        buf = conn.recv_bytes()
-        if len(buf) != n:
-            raise _refuse(index, f"buffer {k} holds {len(buf)} bytes, its header says {n}")
-        buffers.append(buf)
+        size = _recv_length(sock)
+        if size != n:
+            raise _refuse(index, f"buffer {k} holds {size} bytes, its header says {n}")
+        buffers.append(_recv_exact(sock, n))
     return header, buffers
 
 
@@ -850,6 +956,17 @@ def _array_spec(array: np.ndarray, buffers: list[Any]) -> dict[str, Any]:
             "shape": list(array.shape)}
 
 
+def _pieces_spec(pieces: list[bytes], dtype: np.dtype, buffers: list[Any]) -> dict[str, Any]:
+    """Byte pieces of whole ``dtype`` records as one 1-d array's spec (a :class:`_Gathered`
+    buffer: not joined here)."""
+    gathered = _Gathered(pieces)
+    n, rest = divmod(gathered.nbytes, dtype.itemsize)
+    if rest:
+        raise ValueError(f"{gathered.nbytes} bytes are not whole {dtype} records")
+    buffers.append(gathered)
+    return {"buffer": len(buffers) - 1, "dtype": _dtype_json(dtype), "shape": [n]}
+
+
 def _array_from(spec: Any, buffers: list[bytes], index: int) -> np.ndarray:
     if not isinstance(spec, dict):
         raise _refuse(index, f"an array spec must be an object, got {spec!r}")
@@ -875,17 +992,14 @@ def _encode_batch(payload: Mapping[str, Any]) -> tuple[dict[str, Any], list[Any]
     for kind in ("truth", "ft"):
         pieces, dtype = payload[kind]
         if pieces:
-            joined = b"".join(pieces)
-            header[kind] = _array_spec(np.frombuffer(joined, dtype=dtype), buffers)
+            header[kind] = _pieces_spec(pieces, dtype, buffers)
     pieces, labels = payload["events"]
     if pieces:
         from evslip.core import EVENT_DTYPE
 
-        header["events"] = _array_spec(np.frombuffer(b"".join(pieces), dtype=EVENT_DTYPE),
-                                       buffers)
+        header["events"] = _pieces_spec(pieces, EVENT_DTYPE, buffers)
         if labels is not None:
-            header["labels"] = _array_spec(np.frombuffer(b"".join(labels), dtype=np.int8),
-                                           buffers)
+            header["labels"] = _pieces_spec(labels, np.dtype(np.int8), buffers)
     header["blocks"] = [{"out": _array_spec(o, buffers), "floats": _array_spec(f, buffers),
                          "window_us": int(w)} for o, f, w in payload["blocks"]]
     header["thresholds"] = [[int(r.t_us), *(_number_or_none(getattr(r, name)) for name in
@@ -1009,10 +1123,11 @@ def _read_init(header: Mapping[str, Any], index: int = 0) -> tuple[Destination, 
                              marker_size_mm=None if marker is None else float(marker))
 
 
-def _view_process(conn: Any, on_open: Callable[[], Any] | None = None) -> int:
+def _view_process(sock: socket.socket, on_open: Callable[[], Any] | None = None) -> int:
     """The view process (``python -m evslip.viz.view_process``): reads the ``init`` message,
-    opens the destination (then calls ``on_open``: the priority is lowered there) and answers
-    ``ready`` (its error or null), then applies every
+    opens the destination (then calls ``on_open``: the priority is lowered there; it returns
+    the priority taken) and answers ``ready`` (its error or null, and ``priority``), then
+    applies every
     ``batch`` until ``end`` and answers ``done``. After an error in applying a batch it keeps
     reading (and discards) so the sender never blocks on a full pipe; a malformed message
     ends it (answered ``done`` with the refusal: the stream cannot be trusted past it).
@@ -1021,27 +1136,28 @@ def _view_process(conn: Any, on_open: Callable[[], Any] | None = None) -> int:
     rec = lg = None
     index = 0
     try:
-        header, _ = _recv_message(conn, index)
+        header, _ = _recv_message(sock, index)
         destination, logger_kwargs = _read_init(header, index)
     except EventFormatError as exc:
-        _answer(conn, "ready", str(exc))
+        _answer(sock, "ready", str(exc))
         return 1
     except (EOFError, OSError):
         return 1
+    priority = "normal"
     try:
         rec = destination.open()
         lg = _Logger(rec, **logger_kwargs)
         if on_open is not None:
-            on_open()
+            priority = on_open()
     except BaseException as exc:
         error = repr(exc)
-    _answer(conn, "ready", error)
+    _answer(sock, "ready", error, priority=priority)
     if error is not None:
         return 1
     while True:
         index += 1
         try:
-            header, buffers = _recv_message(conn, index)
+            header, buffers = _recv_message(sock, index)
             kind = header["type"]
             if kind == "end":
                 break
@@ -1063,25 +1179,32 @@ def _view_process(conn: Any, on_open: Callable[[], Any] | None = None) -> int:
         rec.disconnect()
     except BaseException as exc:
         error = error or repr(exc)
-    _answer(conn, "done", error)
+    _answer(sock, "done", error)
     return 0 if error is None else 1
 
 
-def _answer(conn: Any, kind: str, error: str | None) -> None:
+def _answer(sock: Any, kind: str, error: str | None, **extra: Any) -> None:
     try:
-        _send_message(conn, {"type": kind, "error": error})
+        _send_message(sock, {"type": kind, "error": error, **extra})
     except (EOFError, OSError):
         pass
 
 
-def _read_answer(conn: Any, kind: str) -> str | None:
-    """The error (or ``None``) of the view process's ``kind`` answer."""
-    header, _ = _recv_message(conn, 0)
+def _read_answer(sock: Any, kind: str) -> dict[str, Any]:
+    """The view process's ``kind`` answer (its ``error``: ``None`` or a text)."""
+    header, _ = _recv_message(sock, 0)
     if header.get("type") != kind:
         raise _refuse(0, f"the view process answered {header.get('type')!r}, not {kind!r}")
     error = header.get("error")
-    return None if error is None else str(error)
+    return {**header, "error": None if error is None else str(error)}
 
+
+#: Bytes the loop's thread writes to the view process in one window's step at most: the
+#: kernel's copy, ~0.2-0.25 ms for 256 KiB here (cold), under the ~0.4 ms a window leaves
+#: after its result at 200 k ev/s, and a 200 k ev/s batch (0.25 s, ~0.7 MB) in three steps. A
+#: replay as fast as possible (30 times real time) carries one in ~0.5 % of its windows,
+#: under the 1 % that make its p99; smaller steps would be in more of them.
+PUMP_BYTES = 256 << 10
 
 #: The interpreter's switch interval while a threaded view runs (CPython's default: 5 ms), the
 #: same as the ROS nodes' (``evslip.ros.common.SWITCH_INTERVAL_S``): see :meth:`RerunView.start`.
@@ -1095,9 +1218,15 @@ class RerunView:
     ----------
     target:
         A :class:`Destination`: the Rerun calls then run in a view process of their own (the
-        default for a live run: the loop's interpreter never waits for them), fed by a sender
-        thread that only batches (a JSON header and raw buffers, no pickle). Or a Rerun
-        recording stream (:func:`open_recording`): the calls run in a thread of this process.
+        default for a live run: the loop's interpreter never waits for them). The loop's own
+        thread hands it a batch once per ``flush_s``, right after a window's result: a JSON
+        header and raw buffers (no pickle) written to a non-blocking socket, as much as it
+        takes at once, the rest at the next windows. No second thread of the loop's process
+        competes for its interpreter while the loop runs (a sender thread did: it added
+        ~70 us to the loop's real-time p99, docs/benchmarks/view.md); a thread that sleeps
+        flushes only when no window has come for two flush periods (a paused stream).
+        Or a Rerun recording stream (:func:`open_recording`): the calls run in a thread of
+        this process.
     geometry:
         Sensor size (the event image).
     window_us:
@@ -1118,10 +1247,12 @@ class RerunView:
         ``False`` handles every item at once on the caller's thread (nothing dropped; for
         offline logging and tests).
     low_priority:
-        Run the view process at ``nice 19`` once it is open (every thread: see
-        :func:`evslip.viz.view_process.lowest_priority`): the least CPU share, so on a busy
-        machine the view falls behind and drops, the loop does not. ``False``: normal priority (a test that needs every item in time on a
-        shared machine).
+        Run the view process at ``SCHED_IDLE`` once it is open, while the run lasts (every
+        thread; ``nice 19`` where the process could not leave the idle policy again: see
+        :func:`evslip.viz.priority.lowest_priority`): the kernel preempts it whenever the
+        loop wakes, and on a busy machine the view falls behind and drops, the loop does not.
+        ``False``: normal priority (a test that needs every item in time on a shared
+        machine).
     """
 
     def __init__(self, target: Any, geometry: SensorGeometry, *, window_us: int,
@@ -1151,7 +1282,17 @@ class RerunView:
             if self.threaded:
                 self.logger.pause = _yield
         self._process: Any = None
-        self._conn: Any = None
+        #: The view process's priority once open: ``"idle"`` (``SCHED_IDLE`` until the run
+        #: ends), ``"nice 19"`` or ``"normal"`` (:func:`evslip.viz.priority.lowest_priority`).
+        self.priority: str | None = None
+        self._sock: socket.socket | None = None
+        # (in_process) The loop's thread prepares each batch and writes it, a step per window.
+        self._outbox: _Outbox | None = None
+        # One step at a time: the loop's, or the idle thread's (for a paused stream).
+        self._flush_lock = threading.Lock()
+        self._prepared: dict[str, Any] | None = None  # (a batch taken, not yet encoded)
+        self._next_flush = 0.0
+        self._last_step = 0.0
         # One deque per stream, each bounded by a length check: append and popleft are atomic
         # in CPython, and a loop-thread append costs ~0.15 us (queue.Queue's put_nowait, with
         # its lock and condition: ~1.8 us). What the loop appends is not tracked by the
@@ -1178,22 +1319,25 @@ class RerunView:
         self.closed = False
         self._stop = False
         self._wake = threading.Event()
-        self._thread = threading.Thread(target=self._work, name="evslip-view", daemon=True)
+        self._thread = threading.Thread(
+            target=self._idle_flusher if self.in_process else self._work, name="evslip-view",
+            daemon=True)
         self._started = False
         if self.threaded and start:
             self.start()
 
     def start(self, *, timeout_s: float = 60.0) -> RerunView:
-        """Start the sender thread (and the view process, waiting until it has opened its
-        destination, so the first windows are not dropped while it imports Rerun)."""
+        """Start the view process (waiting until it has opened its destination, so the first
+        windows are not dropped while it imports Rerun) and the thread that flushes a paused
+        stream; or, logging in this process, the sender thread."""
         if self.threaded and not self._started:
             self._started = True
             if self.in_process:
                 self._start_process(timeout_s)
-            # The loop's thread and the sender share the interpreter: with CPython's default
-            # 5 ms switch interval a window that becomes due while the sender works waits up to
-            # 5 ms for it; with VIEW_SWITCH_INTERVAL_S (as the ROS nodes ask for, for their
-            # transport threads) at most that. Restored at close.
+            # The loop's thread and the view's thread share the interpreter: with CPython's
+            # default 5 ms switch interval a window that becomes due while that thread works
+            # waits up to 5 ms for it; with VIEW_SWITCH_INTERVAL_S (as the ROS nodes ask for,
+            # for their transport threads) at most that. Restored at close.
             self._switch_before = sys.getswitchinterval()
             if self._switch_before > VIEW_SWITCH_INTERVAL_S:
                 sys.setswitchinterval(VIEW_SWITCH_INTERVAL_S)
@@ -1203,14 +1347,15 @@ class RerunView:
     def _start_process(self, timeout_s: float) -> None:
         """``python -m evslip.viz.view_process`` on a socket pair (see that module for why not
         :mod:`multiprocessing`); returns once it has opened its destination."""
-        import socket as socket_module
-        from multiprocessing.connection import Connection
-
-        ours, theirs = socket_module.socketpair()
-        # blocking, whatever socket.setdefaulttimeout says (rospy sets one: its sockets are
-        # then non-blocking, and a full socket buffer would raise BlockingIOError)
-        ours.setblocking(True)
+        ours, theirs = socket.socketpair()
+        # blocking on their side, whatever socket.setdefaulttimeout says (rospy sets one);
+        # ours has explicit timeouts: the start's and the close's, none (non-blocking) between
         theirs.setblocking(True)
+        ours.settimeout(timeout_s)
+        try:  # room for a whole batch where the system allows it (capped at wmem_max)
+            ours.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+        except OSError:
+            pass
         try:
             self._process = subprocess.Popen(
                 [sys.executable, "-m", "evslip.viz.view_process", str(theirs.fileno())]
@@ -1221,12 +1366,15 @@ class RerunView:
             # ends when its socket closes, however this process ends)
         finally:
             theirs.close()
-        self._conn = Connection(ours.detach())
+        self._sock = ours
         try:
-            _send_message(self._conn, _init_header(self.destination, self._logger_kwargs))
-            if not self._conn.poll(timeout_s):
-                raise ConfigError(f"the view process did not start within {timeout_s:g} s")
-            error = _read_answer(self._conn, "ready")
+            _send_message(ours, _init_header(self.destination, self._logger_kwargs))
+            try:
+                ready = _read_answer(ours, "ready")
+                error, self.priority = ready["error"], str(ready.get("priority"))
+            except TimeoutError:
+                raise ConfigError(f"the view process did not start within {timeout_s:g} s"
+                                  ) from None
         except (EOFError, OSError, EventFormatError) as exc:
             self._process.kill()
             raise ConfigError(f"the view process ended at its start ({exc!r}); its errors are "
@@ -1237,6 +1385,9 @@ class RerunView:
         if error is not None:
             self._process.wait(5)
             raise ConfigError(f"the view could not open its destination: {error}")
+        ours.settimeout(0.0)  # (non-blocking: the loop's thread writes what it takes)
+        self._outbox = _Outbox(ours)
+        self._next_flush = self._last_step = time.monotonic()
 
     @property
     def n_dropped(self) -> int:
@@ -1247,8 +1398,7 @@ class RerunView:
         """The pipeline's ``event_tap``: copies the chunk (its arrays live only during the
         call) and queues it. The copy is ``tobytes`` (0.1 us for 100 events; ``ndarray.copy``
         of the 13-byte unaligned event record takes ~4 us)."""
-        qs, labels_q = self._round
-        q = qs["events"]
+        q, labels_q = self._round[0]["events"], self._round[1]
         if len(q) >= self.queue_size:
             self.dropped["events"] += 1
             return
@@ -1267,18 +1417,67 @@ class RerunView:
         columns stay valid, so only their range is queued)."""
         block, floats, a, b = result.columns()
         special = result.thresholds or result.commands or result.stage_changes
-        if a == b and not special:
+        if a != b or special:
+            qs, _, n_windows = self._round
+            if n_windows[0] >= self.queue_size:
+                self.dropped["windows"] += 1
+            else:
+                n_windows[0] += 1
+                q = qs["windows"]
+                if block is not self._block:
+                    self._block = block
+                    q.append((block, floats, result.window_us))
+                    q.append(result if special else (a << 32) | b)
+                elif special:
+                    q.append(result)
+                elif q and type(last := q[-1]) is int and last & 0xFFFFFFFF == a:
+                    q[-1] = last + (b - a)  # (extends the range ending where this starts)
+                else:
+                    q.append((a << 32) | b)
+                if not self.threaded:
+                    self._now()
+        if self._outbox is not None:
+            self._tick()
+
+    def _tick(self) -> None:
+        """(Loop's thread, after a window's result: the next window is not due yet unless the
+        loop is behind.) Write on what is pending, or hand over a batch when one is due."""
+        now = self._last_step = time.monotonic()
+        if not self._outbox.pending and self._prepared is None and now < self._next_flush:
             return
-        q = self._round[0]["windows"]
-        if len(q) >= self.queue_size:
-            self.dropped["windows"] += 1
-            return
-        if block is not self._block:
-            self._block = block
-            q.append((block, floats, result.window_us))
-        q.append(result if special else (a << 32) | b)
-        if not self.threaded:
-            self._now()
+        if not self._flush_lock.acquire(blocking=False):
+            return  # (the idle thread is flushing)
+        try:
+            self._flush(now)
+        finally:
+            self._flush_lock.release()
+
+    def _flush(self, now: float) -> None:
+        """One step of handing over a batch, after a window's result: take the queued round
+        (due once per ``flush_s``), or encode it, or write up to :data:`PUMP_BYTES` of it.
+        Each step stays well under the 0.5 ms between windows, so in real time no window
+        waits for it (the whole at once, ~0.3-0.6 ms of cold-cache Python at 200 k ev/s,
+        delayed the next windows), and few windows carry one, so replays as fast as possible
+        keep their p99 (what counts is the share of windows that do the view's work, not its
+        total: that is the kernel's copy of the bytes, wherever it runs). No second thread
+        of this process takes the interpreter from the loop (a sender thread did, and the
+        switches added ~70 us to the real-time p99). A batch waits while the previous one is
+        still being written (the view is behind): the queues then fill and drop, counted;
+        the loop does not wait."""
+        outbox = self._outbox
+        try:
+            if outbox.pending:
+                outbox.pump(PUMP_BYTES)
+            elif self._prepared is not None:
+                outbox.put(_frames(*_encode_batch(self._prepared)))
+                self._prepared = None
+            elif now >= self._next_flush:
+                self._next_flush = now + self.flush_s
+                self._prepared = self._payload()
+        except OSError as exc:  # the view process is gone: the loop goes on (reported at close)
+            self.error = self.error or exc
+            self._outbox = None
+            self._round, self._retired = _new_round(), None
 
     def _rows(self, kind: str, rows: np.ndarray | None) -> None:
         if rows is None or not len(rows):
@@ -1307,9 +1506,10 @@ class RerunView:
         _apply(self._payload(now=True), self.logger)
 
     def _payload(self, *, finish: bool = False, now: bool = False) -> dict[str, Any]:
-        """What was queued, as raw pieces: the sender (a thread of the loop's process) only
-        joins and slices, the view process (:func:`_cook`) builds the arrays, so the loop's
-        interpreter is busy for the view as briefly as can be. A threaded view sends the
+        """What was queued, as raw pieces: here only the window ranges are sliced (a copy per
+        contiguous range), the byte pieces go as they are (gathered writes, no join), the
+        view process (:func:`_cook`) builds the arrays, so the loop's interpreter is busy for
+        the view as briefly as can be. A threaded view sends the
         round it retired at its previous flush (0.25 s later than it was queued); ``finish``
         and ``now`` (not threaded) take the current round too."""
         current, self._round = self._round, _new_round()
@@ -1321,14 +1521,11 @@ class RerunView:
             self._retired = current
         parts: dict[str, list] = {"events": [], "labels": [], "windows": [], "ft": [],
                                   "truth": []}
-        for qs, labels in rounds:
+        for qs, labels, _ in rounds:  # (the pieces as they are: joined in the view process)
             for kind, q in qs.items():
-                if q:
-                    parts[kind].append(b"".join(q) if kind != "windows" else list(q))
-            if labels:
-                parts["labels"].append(b"".join(labels))
-        windows = [item for chunk in parts["windows"] for item in chunk]
-        blocks, thresholds, commands = self._window_pieces(windows)
+                parts[kind] += q
+            parts["labels"] += labels
+        blocks, thresholds, commands = self._window_pieces(parts["windows"])
         return {"truth": (parts["truth"], self._dtypes.get("truth")),
                 "ft": (parts["ft"], self._dtypes.get("ft")),
                 "events": (parts["events"], parts["labels"] if self._labelled else None),
@@ -1373,28 +1570,38 @@ class RerunView:
         self._sender_block = cur
         return blocks, thresholds, commands
 
-    def _send(self, payload: dict[str, Any]) -> None:
-        if self.in_process:
-            # A small JSON header, then the bulk raw (the event, label, F/T and truth bytes,
-            # the window columns): no pickle (the view process runs nothing it is sent), and
-            # pickling the bulk held the interpreter for one long C call (0.2-0.7 ms per
-            # batch, measured); a join is one memcpy, the writes release the interpreter.
-            header, buffers = _encode_batch(payload)
-            _send_message(self._conn, header, buffers, pause=_yield)
-        else:
-            _apply(payload, self.logger)
-
     def _work(self) -> None:
+        """(Logging in this process) the sender thread: the Rerun calls every ``flush_s``."""
         try:
             while True:
                 self._wake.wait(self.flush_s)  # (waiting: the interpreter is the loop's)
                 stop = self._stop
-                self._send(self._payload(finish=stop))
+                _apply(self._payload(finish=stop), self.logger)
                 if stop:
                     break
         except BaseException as exc:  # the view dies, the loop goes on (reported at close)
             self.error = exc
             self._round, self._retired = _new_round(), None
+
+    def _idle_flusher(self) -> None:
+        """(View process) flushes while no window comes for two flush periods (a paused or
+        ended stream), so the view shows the last windows; it sleeps otherwise: the loop's
+        thread flushes."""
+        while not self._stop:
+            self._wake.wait(self.flush_s)
+            if self._stop or self._outbox is None:
+                continue
+            if time.monotonic() - self._last_step > 2 * self.flush_s:
+                with self._flush_lock:
+                    for _ in range(64):  # (a few steps a period: the loop is idle)
+                        if self._outbox is None:
+                            break
+                        now = time.monotonic()
+                        self._next_flush = min(self._next_flush, now)
+                        self._flush(now)
+                        if (self._outbox is not None and not self._outbox.pending
+                                and self._prepared is None):
+                            break
 
     def close(self, *, timeout_s: float = 60.0) -> dict[str, Any]:
         """Send what is queued, flush the recording (end the view process); returns
@@ -1413,18 +1620,38 @@ class RerunView:
                 if self.error is None and not self.in_process:
                     _apply(self._payload(finish=True), self.logger)
             if self._process is not None:
+                sock = self._sock
+                if self.priority == "idle":  # (else closing could wait for a CPU it never gets)
+                    from evslip.viz.priority import lift
+
+                    lift(self._process.pid)
                 try:
-                    _send_message(self._conn, {"type": "end"})
+                    with self._flush_lock:
+                        outbox, self._outbox = self._outbox, None
+                        if outbox is not None:  # what is pending, the rest, the end
+                            if self._prepared is not None:
+                                outbox.put(_frames(*_encode_batch(self._prepared)))
+                                self._prepared = None
+                            outbox.put(_frames(*_encode_batch(self._payload(finish=True))))
+                            outbox.put(_frames({"type": "end"}))
+                            outbox.drain(timeout_s)
+                        else:  # (it failed earlier: just the end)
+                            sock.settimeout(timeout_s)
+                            _send_message(sock, {"type": "end"})
+                except TimeoutError:
+                    self.error = self.error or (f"the view process did not take the last "
+                                                f"batch within {timeout_s:g} s")
                 except (OSError, EOFError) as exc:  # it ended: its answer may still be there
                     self.error = self.error or exc
                 try:
-                    if self._conn.poll(timeout_s):
-                        error = _read_answer(self._conn, "done")
-                        # (its error is the cause of a broken pipe on this side)
-                        if error is not None and (self.error is None
-                                                  or isinstance(self.error, OSError)):
-                            self.error = error
-                    elif self.error is None:
+                    sock.settimeout(timeout_s)
+                    error = _read_answer(sock, "done")["error"]
+                    # (its error is the cause of a broken pipe on this side)
+                    if error is not None and (self.error is None
+                                              or isinstance(self.error, OSError)):
+                        self.error = error
+                except TimeoutError:
+                    if self.error is None:
                         self.error = f"the view process did not finish within {timeout_s:g} s"
                 except (OSError, EOFError, EventFormatError) as exc:
                     self.error = self.error or exc
@@ -1433,7 +1660,7 @@ class RerunView:
                 except subprocess.TimeoutExpired:
                     self._process.kill()
                     self._process.wait()
-                self._conn.close()
+                sock.close()
             elif self.recording is not None:
                 self.recording.flush()
         error = self.error
@@ -1663,8 +1890,14 @@ def _log_events(logger: _Logger, events: np.ndarray, labels: np.ndarray | None,
 def log_detection(recording: Any, events: Any, result: Any, *, span_ms: float = 20.0,
                   wrench: np.ndarray | None = None) -> None:
     """Log a recording and its detection (events with their labels, counts, thresholds,
-    slip, F/T)."""
-    ev = events.events if hasattr(events, "events") else np.asarray(events)
+    slip, F/T). ``events``: the recording's events (an :class:`~evslip.core.EventArray` or
+    an array), or an open reader, read chunk by chunk (``result`` must then hold the labels
+    of an approach that uses them: ``detect(..., keep_labels=True)``)."""
+    chunks = None
+    if hasattr(events, "read_all") and hasattr(events, "__iter__"):  # a reader: streamed
+        chunks = events
+    else:
+        ev = events.events if hasattr(events, "events") else np.asarray(events)
     geometry = getattr(events, "geometry", None)
     if geometry is None:
         from evslip.core import DAVIS240C
@@ -1675,7 +1908,17 @@ def log_detection(recording: Any, events: Any, result: Any, *, span_ms: float = 
     th = result.thresholds
     logger.thresholds_from([ThresholdRow(int(result.sampling_us[1]), th.raw, th.edge, th.corner,
                                          th.sbias, th.floor)])
-    _log_events(logger, ev, result.labels)
+    if chunks is None:
+        _log_events(logger, ev, result.labels)
+    else:
+        labels, start = result.labels, 0
+        for chunk in chunks:
+            n = len(chunk)
+            logger.events(chunk, None if labels is None else labels[start:start + n])
+            start += n
+        if labels is not None and start != len(labels):
+            raise EventFormatError(f"the recording gave {start} events on the second reading, "
+                                   f"{len(labels)} on the first")
     logger.windows(detection_rows(result))
     if wrench is not None:
         logger.wrench(wrench)
@@ -1927,10 +2170,10 @@ def view_path(path: str | os.PathLike[str], recording: Any, *,
 
     p = os.fspath(path)
 
-    def run_detect(events, sampling, wrench=None):
+    def run_detect(events, sampling, wrench=None, **kwargs):
         return detect(events, approach=settings.approach, detector=settings.detector,
                       preset=settings.preset, window_us=settings.window_us, sampling=sampling,
-                      sbias=settings.sbias, floor=settings.floor, wrench=wrench)
+                      sbias=settings.sbias, floor=settings.floor, wrench=wrench, **kwargs)
 
     if os.path.isdir(p):
         folder = read_sim_folder(p)
@@ -1949,8 +2192,7 @@ def view_path(path: str | os.PathLike[str], recording: Any, *,
                 "status": log.status}
     from evslip.io import detect_format, open_events
 
-    with open_events(p, **dict(reader_options or {})) as stream:
-        events = stream.read_all()
+    options = dict(reader_options or {})
     wrench = None
     if detect_format(p).startswith("rosbag"):
         from evslip.io.rosbag import read_wrench
@@ -1961,8 +2203,13 @@ def view_path(path: str | os.PathLike[str], recording: Any, *,
             wrench = None
         if wrench is not None and not len(wrench):
             wrench = None
-    result = run_detect(events, settings.sampling or (0.0, 1.0), wrench)
-    log_detection(recording, events, result, span_ms=span_ms, wrench=wrench)
+    # Two passes, chunk by chunk (a recording need not fit in memory): the detection as
+    # `evslip detect` streams it (keeping the labels, 1 byte per event), then the events again,
+    # each chunk logged with its labels.
+    with open_events(p, **options) as stream:
+        result = run_detect(stream, settings.sampling or (0.0, 1.0), wrench, keep_labels=True)
+    with open_events(p, **options) as stream:
+        log_detection(recording, stream, result, span_ms=span_ms, wrench=wrench)
     return {"kind": "recording", **_result_summary(result)}
 
 
