@@ -27,11 +27,12 @@ processes share the two cores.
 
 ``--view`` measures the live Rerun view instead (issue 18, docs/benchmarks/view.md): the same
 replays with and without :func:`evslip.viz.rerun_view.watch` (the view saving to a temporary
-.rrd, its logging in its own process), runs alternated, the loop's wall time per window measured
-around the call the runner makes (the view's hooks included), then ``--pairs`` alternated
-real-time replays' window-end -> result latency with and without it, at the normal policy and
-at ``SCHED_FIFO`` (medians, with a bootstrap interval of their difference). Target: p99
-within 5 %.
+.rrd, its logging in its own process), runs alternated off / on / off again (the second "off"
+is the control: what two identical setups differ by), the loop's wall time per window measured
+around the call the runner makes (the view's hooks included), then ``--pairs`` rounds of
+real-time replays (off / on / off again) for the window-end -> result latency, at the normal
+policy and at ``SCHED_FIFO`` (medians, with a bootstrap interval of each difference). Target:
+p99 within 5 %.
 
 Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N] [--view [--pairs N]]``
 """
@@ -218,7 +219,7 @@ def view_pair(args) -> None:
         streams.append(("real shapes_rotation (DAVIS 240C)", read_events(real), 10_000))
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
           f"(2 cores shared); {args.repeat} runs each, alternated, the minimum of each figure")
-    header = (f"{'stream':<34}{'approach':<16}{'view':<6}{'wall50':>8}{'wall99':>8}{'cpu50':>8}"
+    header = (f"{'stream':<34}{'approach':<16}{'view':<10}{'wall50':>8}{'wall99':>8}{'cpu50':>8}"
               f"{'cpu99':>8}{'d wall99':>9}{'d cpu99':>9}")
     print(header)
     print("-" * len(header))
@@ -227,21 +228,25 @@ def view_pair(args) -> None:
             for approach in ("feature", "baseline"):
                 task = TaskScript(approach=approach, sampling_us=sampling_us, grasp_us=0,
                                   min_force_pct=5.0)
-                runs: dict[bool, list] = {False: [], True: []}
+                # off / on / off again: the second "off" shows what two identical setups
+                # differ by on this machine, the resolution of the comparison
+                modes = ("off", "on", "off again")
+                runs: dict[str, list] = {m: [] for m in modes}
                 for _ in range(args.repeat):
-                    for with_view in (False, True):
-                        runs[with_view].append(per_window(ea, task, 1, tmp if with_view
-                                                          else None))
+                    for mode in modes:
+                        runs[mode].append(per_window(ea, task, 1, tmp if mode == "on"
+                                                     else None))
                 figs = {v: {f"{k}{q}": min(float(np.percentile(r[k], q)) for r in rs)
                             for k in ("wall", "cpu") for q in (50, 99)}
                         for v, rs in runs.items()}
-                base = figs[False]
+                base = figs["off"]
                 label = approach if approach == "baseline" else f"{approach}/harris"
-                for v in (False, True):
+                for v in modes:
                     f = figs[v]
                     d = ((f"{(f['wall99'] / base['wall99'] - 1) * 100:>+8.1f}%"
-                          f"{(f['cpu99'] / base['cpu99'] - 1) * 100:>+8.1f}%") if v else "")
-                    print(f"{name:<34}{label:<16}{'on' if v else 'off':<6}{f['wall50']:>8.1f}"
+                          f"{(f['cpu99'] / base['cpu99'] - 1) * 100:>+8.1f}%")
+                         if v != "off" else "")
+                    print(f"{name:<34}{label:<16}{v:<10}{f['wall50']:>8.1f}"
                           f"{f['wall99']:>8.1f}{f['cpu50']:>8.1f}{f['cpu99']:>8.1f}{d}")
         # Real-time replays: the latency from each window's end to its result.
         name, ea, _ = streams[0]
@@ -261,12 +266,14 @@ def _median_difference_interval(off: np.ndarray, on: np.ndarray, *, n: int = 400
 
 
 def realtime_pairs(ea: EventArray, name: str, tmp: str, pairs: int, policy: str) -> None:
-    """``pairs`` real-time replays (``speed=1``) without and with the view, alternated, at the
-    normal policy or at ``SCHED_FIFO`` 10 (``chrt -f 10``, as docs/runtime.md advises for the
-    robot; skipped where not permitted; the view process leaves it, see
-    ``evslip.viz.view_process.normal_scheduling``). The p99 of one ~2.4 s replay moves by tens
-    of us from run to run on a shared machine, so the figures are the medians over the pairs,
-    with a bootstrap interval of their difference."""
+    """``pairs`` rounds of three real-time replays (``speed=1``): without the view, with it,
+    and without it again, at the normal policy or at ``SCHED_FIFO`` 10 (``chrt -f 10``, as
+    docs/runtime.md advises for the robot; skipped where not permitted; the view process
+    leaves it, see ``evslip.viz.priority.normal_scheduling``). The p99 of one ~2.4 s replay
+    moves by tens of us from run to run on a shared machine, so the figures are medians over
+    the rounds, with a bootstrap interval of their difference; the second run without the
+    view gives the same difference for two identical setups, i.e. what this measurement can
+    resolve at all."""
     before = os.sched_getscheduler(0)
     if policy == "fifo":
         try:
@@ -275,38 +282,41 @@ def realtime_pairs(ea: EventArray, name: str, tmp: str, pairs: int, policy: str)
             print(f"real-time replays at SCHED_FIFO skipped: {exc}")
             return
     task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
-    p99: dict[bool, list[float]] = {False: [], True: []}
-    misses: dict[bool, list[int]] = {False: [], True: []}
-    dropped = 0
+    modes = ("off", "on", "off again")
+    p99: dict[str, list[float]] = {m: [] for m in modes}
+    misses: dict[str, list[int]] = {m: [] for m in modes}
+    dropped = n_windows = 0
     try:
         for _ in range(pairs):
-            for with_view in (False, True):
+            for mode in modes:
                 pipeline = Pipeline(task, geometry=ea.geometry)
                 target = pipeline
-                if with_view:
+                if mode == "on":
                     target, _ = _viewed(pipeline, ea, tmp)
                 run(ReplaySource(ea, speed=1.0, window_us=500), target)
                 summary = pipeline.latency.summary()
-                p99[with_view].append(summary.to_dict()["latency"]["p99_us"])
-                misses[with_view].append(summary.deadline_misses)
+                p99[mode].append(summary.to_dict()["latency"]["p99_us"])
+                misses[mode].append(summary.deadline_misses)
                 n_windows = len(pipeline.latency.latency_us)
-                if with_view:
+                if mode == "on":
                     dropped += sum(target.view_report["dropped"].values())
     finally:
         if policy == "fifo":
             os.sched_setscheduler(0, before, os.sched_param(0))
-    off, on = np.array(p99[False]), np.array(p99[True])
-    lo, hi = _median_difference_interval(off, on)
+    off = np.array(p99["off"])
     m_off = float(np.median(off))
     print(f"real-time window end -> result p99 ({name}, feature/harris, {policy} policy, "
-          f"{pairs} alternated pairs; view dropped {dropped}):")
-    print(f"  off: {' '.join(f'{v:.0f}' for v in off)} us")
-    print(f"  on:  {' '.join(f'{v:.0f}' for v in on)} us")
-    print(f"  median off {m_off:.1f} us, on {float(np.median(on)):.1f} us: "
-          f"{(np.median(on) / m_off - 1) * 100:+.1f}% (90% interval {lo / m_off * 100:+.0f}% "
-          f"to {hi / m_off * 100:+.0f}%); min {off.min():.0f} / {on.min():.0f} us; deadline "
-          f"misses (> 500 us) median {float(np.median(misses[False])):.0f} / "
-          f"{float(np.median(misses[True])):.0f} of {n_windows} windows")
+          f"{pairs} rounds of off / on / off again; view dropped {dropped}):")
+    for mode in modes:
+        print(f"  {mode:<10} {' '.join(f'{v:.0f}' for v in p99[mode])} us")
+    for mode in ("on", "off again"):
+        other = np.array(p99[mode])
+        lo, hi = _median_difference_interval(off, other)
+        print(f"  {mode + ' vs off:':<18} median {float(np.median(other)):.1f} vs {m_off:.1f} us: "
+              f"{(np.median(other) / m_off - 1) * 100:+.1f}% (90% interval {lo / m_off * 100:+.0f}%"
+              f" to {hi / m_off * 100:+.0f}%); min {other.min():.0f} / {off.min():.0f} us; "
+              f"deadline misses (> 500 us) median {float(np.median(misses[mode])):.0f} / "
+              f"{float(np.median(misses['off'])):.0f} of {n_windows} windows")
 
 
 def main() -> None:
