@@ -205,6 +205,9 @@ def test_event_packet_node_with_stock_tools(tmp_path):
         assert "success: True" in answer and "DONE from t = " in answer, answer
         _stop(node)
         assert node.returncode == 0, (tmp_path / "node.out").read_text()
+        # its summary, once (it finishes at shutdown and again after spin: logged the once)
+        node_out.flush()
+        assert (tmp_path / "node.out").read_text().count("end-to-end latency p50") == 1
     finally:
         for proc in (node, core):
             _stop(proc)

@@ -164,6 +164,7 @@ class SlipNode:
         if value["wrench_topic"]:
             self._subs.append(rospy.Subscriber(value["wrench_topic"], rospy.AnyMsg,
                                                self._on_wrench, queue_size=None))
+        self._summary_logged = False
         rospy.on_shutdown(self.stop)
         rospy.loginfo("evslip: %s task on %s (%s; approach %s, window %d us, gripper %s)",
                       self.task.name, self.events_topic, self.events_type, self.task.approach,
@@ -204,7 +205,11 @@ class SlipNode:
         return self._trigger_cls._response_class(success=ok, message=message)
 
     def stop(self) -> None:
+        """Finish the task and log its summary once (called at shutdown and after spin)."""
         summary = self.host.stop()
+        if self._summary_logged:
+            return
+        self._summary_logged = True
         if summary is not None and self.host.session is not None:
             lat = self.host.latency_values()
             self.rospy.loginfo(
