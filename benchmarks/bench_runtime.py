@@ -31,10 +31,13 @@ replays with and without :func:`evslip.viz.rerun_view.watch` (the view saving to
 is the control: what two identical setups differ by), the loop's wall time per window measured
 around the call the runner makes (the view's hooks included), then ``--pairs`` rounds of
 real-time replays (off / on / off again) for the window-end -> result latency, at the normal
-policy and at ``SCHED_FIFO`` (medians, with a bootstrap interval of each difference). Target:
-p99 within 5 %.
+policy and at ``SCHED_FIFO`` (medians, with a bootstrap interval of each difference), and with
+``--interleaved N`` N long replays in which the view is switched on and off every 0.4 s (the
+"on" segments' p99 against the "off" segments' of the same replay; a control switches
+nothing). Target: p99 within 5 %.
 
-Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N] [--view [--pairs N]]``
+Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N] [--view [--pairs N]
+[--interleaved N]]``
 """
 
 from __future__ import annotations
@@ -252,6 +255,10 @@ def view_pair(args) -> None:
         name, ea, _ = streams[0]
         for policy in ("normal", "fifo"):
             realtime_pairs(ea, name, tmp, args.pairs, policy)
+        if args.interleaved:
+            long = slipping_marker(200_000, slip_s=args.interleaved_s)
+            for policy in ("normal", "fifo"):
+                realtime_interleaved(long, tmp, args.interleaved, policy)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
@@ -319,6 +326,115 @@ def realtime_pairs(ea: EventArray, name: str, tmp: str, pairs: int, policy: str)
               f"{float(np.median(misses['off'])):.0f} of {n_windows} windows")
 
 
+class _Toggled:
+    """A pipeline watched by a live view only in every second ``segment_us`` of event time
+    (the "on" segments; with ``view`` None, never: the control). In an "off" segment the
+    pipeline is fed directly and its event tap is off: the view does nothing there but
+    finish the batch it was handed (hence the settling time dropped from each segment)."""
+
+    def __init__(self, pipeline: Pipeline, view, segment_us: int, origin_us: int) -> None:
+        self.pipeline, self.view = pipeline, view
+        self.watched = None
+        if view is not None:
+            from evslip.viz import rerun_view as rv
+
+            self.watched = rv.watch(pipeline, view)
+        self.segment_us, self.origin_us = segment_us, origin_us
+
+    _OWN = ("pipeline", "view", "watched", "segment_us", "origin_us", "view_report")
+
+    def __getattr__(self, name: str):
+        return getattr(self.pipeline, name)
+
+    def __setattr__(self, name: str, value) -> None:  # (run() sets the source's clock)
+        if name in self._OWN:
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self.pipeline, name, value)
+
+    def feed(self, events, *, until_us=None, wrench=None):
+        on = self.watched is not None and until_us is not None and (
+            (until_us - self.origin_us) // self.segment_us) % 2 == 1
+        if on:
+            self.pipeline.event_tap = self.view.tap
+            return self.watched.feed(events, until_us=until_us, wrench=wrench)
+        self.pipeline.event_tap = None
+        return self.pipeline.feed(events, until_us=until_us, wrench=wrench)
+
+    def advance_to(self, t_us: int):
+        return self.feed(np.zeros(0, dtype=EVENT_DTYPE), until_us=int(t_us))
+
+    def finish(self):
+        return self.pipeline.finish()
+
+    def close(self, status: str = "complete"):
+        summary = self.pipeline.close(status)
+        if self.view is not None:
+            self.view_report = self.view.close()
+        return summary
+
+
+def realtime_interleaved(ea: EventArray, tmp: str, runs: int, policy: str, *,
+                         segment_us: int = 400_000, settle_us: int = 100_000) -> None:
+    """The view switched on and off every ``segment_us`` of event time within one long
+    real-time replay (e-Harris), and the p99 of the windows of the "on" segments compared with
+    that of the "off" segments of the same replay (each segment's first ``settle_us``
+    dropped): the machine's slow drifts hit both alike, so the run-to-run spread cancels.
+    Segments of 0.4 s stay under the two flush periods (0.5 s) after which the view flushes
+    by itself. The control does the same with the view never on: its "on" / "off" difference
+    is this measurement's resolution. ``runs`` replays of each, median of the per-run ratios
+    with a bootstrap 90 % interval."""
+    from evslip.viz import rerun_view as rv
+
+    before = os.sched_getscheduler(0)
+    if policy == "fifo":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        except (AttributeError, OSError) as exc:
+            print(f"interleaved real-time replays at SCHED_FIFO skipped: {exc}")
+            return
+    task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
+    origin = int(ea.events["t"][0])
+    ratios: dict[str, list[float]] = {"view": [], "control": []}
+    p99s: dict[str, list[tuple[float, float]]] = {"view": [], "control": []}
+    dropped = 0
+    try:
+        for _ in range(runs):
+            for kind in ("view", "control"):
+                pipeline = Pipeline(task, geometry=ea.geometry)
+                view = None
+                if kind == "view":
+                    dest = rv.Destination(save=os.path.join(tmp, f"il{time.monotonic_ns()}.rrd"))
+                    view = rv.RerunView(dest, ea.geometry, window_us=task.window_us)
+                target = _Toggled(pipeline, view, segment_us, origin)
+                run(ReplaySource(ea, speed=1.0, window_us=task.window_us), target)
+                if view is not None:
+                    dropped += sum(target.view_report["dropped"].values())
+                lat = pipeline.latency.latency_us
+                start = np.arange(lat.size) * task.window_us  # (from the first window)
+                phase = start % segment_us
+                seg_on = (start // segment_us) % 2 == 1
+                keep = (phase >= settle_us) & (start >= task.sampling_us + segment_us)
+                on = float(np.nanpercentile(lat[keep & seg_on], 99))
+                off = float(np.nanpercentile(lat[keep & ~seg_on], 99))
+                ratios[kind].append(on / off - 1)
+                p99s[kind].append((on, off))
+    finally:
+        if policy == "fifo":
+            os.sched_setscheduler(0, before, os.sched_param(0))
+    rng = np.random.default_rng(18)
+    print(f"interleaved real-time replays ({ea.events['t'][-1] / 1e6:.0f} s at 200 k ev/s, "
+          f"e-Harris, {policy} policy, view on every second {segment_us / 1e6:g} s; {runs} "
+          f"replays each; view dropped {dropped}):")
+    for kind in ("view", "control"):
+        r = np.array(ratios[kind])
+        boot = np.median(rng.choice(r, (4000, r.size)), axis=1)
+        lo, hi = np.percentile(boot, [5, 95])
+        pairs = " ".join(f"{a:.0f}/{b:.0f}" for a, b in p99s[kind])
+        print(f"  {kind:<8} p99 on/off segments per replay: {pairs} us; median "
+              f"{np.median(r) * 100:+.1f}% (90% interval {lo * 100:+.1f}% to {hi * 100:+.1f}%)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer streams (a smoke run)")
@@ -327,6 +443,11 @@ def main() -> None:
                     help="with / without the live Rerun view (docs/benchmarks/view.md)")
     ap.add_argument("--pairs", type=int, default=10,
                     help="--view: real-time replays without / with the view per policy")
+    ap.add_argument("--interleaved", type=int, default=0, metavar="N",
+                    help="--view: also N long real-time replays with the view switched on "
+                         "and off every 0.4 s (and N controls), per policy")
+    ap.add_argument("--interleaved-s", type=float, default=12.0,
+                    help="--interleaved: seconds of slip in each replay")
     args = ap.parse_args()
     if args.view:
         view_pair(args)
