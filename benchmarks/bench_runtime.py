@@ -43,6 +43,7 @@ Run: ``.venv/bin/python benchmarks/bench_runtime.py [--quick] [--repeat N] [--vi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import os
 import time
@@ -272,6 +273,27 @@ def _median_difference_interval(off: np.ndarray, on: np.ndarray, *, n: int = 400
     return float(lo), float(hi)
 
 
+@contextlib.contextmanager
+def _scheduling(policy: str, what: str):
+    """This thread at ``policy`` for the block: ``normal`` as it is, ``fifo`` at
+    ``SCHED_FIFO`` 10 (restored after); yields False (saying why) where that is not
+    permitted."""
+    if policy != "fifo":
+        yield True
+        return
+    before = os.sched_getscheduler(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except (AttributeError, OSError) as exc:
+        print(f"{what} at SCHED_FIFO skipped: {exc}")
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        os.sched_setscheduler(0, before, os.sched_param(0))
+
+
 def realtime_pairs(ea: EventArray, name: str, tmp: str, pairs: int, policy: str) -> None:
     """``pairs`` rounds of three real-time replays (``speed=1``): without the view, with it,
     and without it again, at the normal policy or at ``SCHED_FIFO`` 10 (``chrt -f 10``, as
@@ -281,19 +303,14 @@ def realtime_pairs(ea: EventArray, name: str, tmp: str, pairs: int, policy: str)
     the rounds, with a bootstrap interval of their difference; the second run without the
     view gives the same difference for two identical setups, i.e. what this measurement can
     resolve at all."""
-    before = os.sched_getscheduler(0)
-    if policy == "fifo":
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-        except (AttributeError, OSError) as exc:
-            print(f"real-time replays at SCHED_FIFO skipped: {exc}")
-            return
     task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
     modes = ("off", "on", "off again")
     p99: dict[str, list[float]] = {m: [] for m in modes}
     misses: dict[str, list[int]] = {m: [] for m in modes}
     dropped = n_windows = 0
-    try:
+    with _scheduling(policy, "real-time replays") as allowed:
+        if not allowed:
+            return
         for _ in range(pairs):
             for mode in modes:
                 pipeline = Pipeline(task, geometry=ea.geometry)
@@ -307,9 +324,6 @@ def realtime_pairs(ea: EventArray, name: str, tmp: str, pairs: int, policy: str)
                 n_windows = len(pipeline.latency.latency_us)
                 if mode == "on":
                     dropped += sum(target.view_report["dropped"].values())
-    finally:
-        if policy == "fifo":
-            os.sched_setscheduler(0, before, os.sched_param(0))
     off = np.array(p99["off"])
     m_off = float(np.median(off))
     print(f"real-time window end -> result p99 ({name}, feature/harris, {policy} policy, "
@@ -386,19 +400,14 @@ def realtime_interleaved(ea: EventArray, tmp: str, runs: int, policy: str, *,
     with a bootstrap 90 % interval."""
     from evslip.viz import rerun_view as rv
 
-    before = os.sched_getscheduler(0)
-    if policy == "fifo":
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-        except (AttributeError, OSError) as exc:
-            print(f"interleaved real-time replays at SCHED_FIFO skipped: {exc}")
-            return
     task = TaskScript(sampling_us=200_000, grasp_us=0, min_force_pct=5.0)
     origin = int(ea.events["t"][0])
     ratios: dict[str, list[float]] = {"view": [], "control": []}
     p99s: dict[str, list[tuple[float, float]]] = {"view": [], "control": []}
     dropped = 0
-    try:
+    with _scheduling(policy, "interleaved real-time replays") as allowed:
+        if not allowed:
+            return
         for _ in range(runs):
             for kind in ("view", "control"):
                 pipeline = Pipeline(task, geometry=ea.geometry)
@@ -419,9 +428,6 @@ def realtime_interleaved(ea: EventArray, tmp: str, runs: int, policy: str, *,
                 off = float(np.nanpercentile(lat[keep & ~seg_on], 99))
                 ratios[kind].append(on / off - 1)
                 p99s[kind].append((on, off))
-    finally:
-        if policy == "fifo":
-            os.sched_setscheduler(0, before, os.sched_param(0))
     rng = np.random.default_rng(18)
     print(f"interleaved real-time replays ({ea.events['t'][-1] / 1e6:.0f} s at 200 k ev/s, "
           f"e-Harris, {policy} policy, view on every second {segment_us / 1e6:g} s; {runs} "
