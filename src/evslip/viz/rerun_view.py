@@ -1398,7 +1398,8 @@ class RerunView:
         """The pipeline's ``event_tap``: copies the chunk (its arrays live only during the
         call) and queues it. The copy is ``tobytes`` (0.1 us for 100 events; ``ndarray.copy``
         of the 13-byte unaligned event record takes ~4 us)."""
-        q, labels_q = self._round[0]["events"], self._round[1]
+        qs, labels_q, _ = self._round  # (read once: a hook never mixes two rounds)
+        q = qs["events"]
         if len(q) >= self.queue_size:
             self.dropped["events"] += 1
             return
@@ -1443,7 +1444,9 @@ class RerunView:
         """(Loop's thread, after a window's result: the next window is not due yet unless the
         loop is behind.) Write on what is pending, or hand over a batch when one is due."""
         now = self._last_step = time.monotonic()
-        if not self._outbox.pending and self._prepared is None and now < self._next_flush:
+        outbox = self._outbox  # (read once: a failing write elsewhere sets it to None)
+        if outbox is None or (not outbox.pending and self._prepared is None
+                              and now < self._next_flush):
             return
         if not self._flush_lock.acquire(blocking=False):
             return  # (the idle thread is flushing)
@@ -1465,6 +1468,8 @@ class RerunView:
         still being written (the view is behind): the queues then fill and drop, counted;
         the loop does not wait."""
         outbox = self._outbox
+        if outbox is None:  # (it failed: nothing more is handed over)
+            return
         try:
             if outbox.pending:
                 outbox.pump(PUMP_BYTES)
@@ -1881,10 +1886,22 @@ def detection_rows(result: Any) -> np.ndarray:
     return rows
 
 
-def _log_events(logger: _Logger, events: np.ndarray, labels: np.ndarray | None,
-                chunk: int = 1 << 20) -> None:
-    for a in range(0, len(events), chunk):
-        logger.events(events[a:a + chunk], None if labels is None else labels[a:a + chunk])
+def _log_events(logger: _Logger, chunks: Iterable[np.ndarray], labels: np.ndarray | None
+                ) -> None:
+    """Log consecutive event chunks, each with its slice of ``labels`` (one per event of all
+    the chunks, or ``None``; a recording read twice must give the same events both times)."""
+    start = 0
+    for chunk in chunks:
+        n = len(chunk)
+        logger.events(chunk, None if labels is None else labels[start:start + n])
+        start += n
+    if labels is not None and start != len(labels):
+        raise EventFormatError(f"{len(labels)} labels for {start} events (a recording read "
+                               "again must give the events it gave the first time)")
+
+
+def _array_chunks(events: np.ndarray, chunk: int = 1 << 20) -> Iterable[np.ndarray]:
+    return (events[a:a + chunk] for a in range(0, len(events), chunk))
 
 
 def log_detection(recording: Any, events: Any, result: Any, *, span_ms: float = 20.0,
@@ -1908,17 +1925,7 @@ def log_detection(recording: Any, events: Any, result: Any, *, span_ms: float = 
     th = result.thresholds
     logger.thresholds_from([ThresholdRow(int(result.sampling_us[1]), th.raw, th.edge, th.corner,
                                          th.sbias, th.floor)])
-    if chunks is None:
-        _log_events(logger, ev, result.labels)
-    else:
-        labels, start = result.labels, 0
-        for chunk in chunks:
-            n = len(chunk)
-            logger.events(chunk, None if labels is None else labels[start:start + n])
-            start += n
-        if labels is not None and start != len(labels):
-            raise EventFormatError(f"the recording gave {start} events on the second reading, "
-                                   f"{len(labels)} on the first")
+    _log_events(logger, _array_chunks(ev) if chunks is None else chunks, result.labels)
     logger.windows(detection_rows(result))
     if wrench is not None:
         logger.wrench(wrench)
@@ -1947,7 +1954,7 @@ def log_runlog(recording: Any, log: Any, *, events: Any = None, labels: np.ndarr
                            for r in log.thresholds)
     if events is not None:
         ev = events.events if hasattr(events, "events") else events
-        _log_events(logger, ev, labels)
+        _log_events(logger, _array_chunks(ev), labels)
     logger.windows(log.windows)
     sent = log.commands[log.commands["status"] != 1] if log.commands.size else log.commands
     logger.commands(sent["t_us"], sent["force_pct"])
@@ -2042,7 +2049,7 @@ def log_sim_folder(recording: Any, folder: SimFolder, result: Any, *,
                                          th.sbias, th.floor)])
     episodes = folder.truth.get("slip_episodes")
     logger.truth(folder.truth_rows, episodes if isinstance(episodes, list) else None)
-    _log_events(logger, events.events, result.labels)
+    _log_events(logger, _array_chunks(events.events), result.labels)
     logger.windows(detection_rows(result))
     logger.wrench(folder.wrench)
     logger.finish()
