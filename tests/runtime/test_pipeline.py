@@ -231,6 +231,26 @@ def test_the_event_tap_sees_every_accepted_event_with_its_label(synthetic):
     assert np.concatenate(seen_lab).tolist() == ref.process(synthetic.events)[0].tolist()
 
 
+def test_the_event_tap_runs_once_the_chunks_windows_are_decided(synthetic):
+    """An observer never sits between a chunk and its decisions: when the tap sees a chunk,
+    the windows it closed are counted and their commands are sent."""
+    from evslip.runtime.sources import ReplaySource
+
+    seen = []
+    pipeline = Pipeline(SYN_TASK, geometry=synthetic.geometry,
+                        event_tap=lambda ev, lab: seen.append((pipeline.n_windows,
+                                                               len(pipeline.commands))))
+    sent = 0
+    for packet in ReplaySource(synthetic, window_us=SYN_TASK.window_us):
+        before = len(seen)
+        step = pipeline.feed(packet.events, until_us=packet.until_us)
+        sent += len(step.commands)
+        if len(seen) > before:
+            assert seen[-1] == (pipeline.n_windows, len(pipeline.commands))
+    pipeline.finish()
+    assert len(seen) > 100 and sent > 0
+
+
 def test_a_failing_event_tap_is_switched_off_and_the_loop_goes_on(synthetic):
     calls = []
 

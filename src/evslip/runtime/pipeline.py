@@ -174,9 +174,10 @@ class Pipeline:
         stream flows (:mod:`evslip.features.threads`). Only for ``harris``.
     event_tap:
         ``event_tap(events, labels)`` is called with every chunk's accepted events and their
-        labels (``None`` for an approach without features) before its windows are processed,
-        on the caller's thread: for observers such as a live view. Both arrays are only valid
-        during the call (copy what you keep); keep it short, it runs inside the loop.
+        labels (``None`` for an approach without features) once the windows the chunk closed
+        are decided and their commands sent, on the caller's thread: for observers such as a
+        live view (so an observer never delays a decision; it does delay the next chunk).
+        Both arrays are only valid during the call (copy what you keep); keep it short.
     """
 
     def __init__(self, task: TaskScript, *, geometry: SensorGeometry,
@@ -318,26 +319,29 @@ class Pipeline:
         if wrench is not None and self.log is not None and len(wrench):
             self.log.append("wrench", wrench)
         horizon = _NONE if until_us is None else int(until_us)
-        events, lab = self._admit(events, None if until_us is None else horizon)
+        events, labels = self._admit(events, None if until_us is None else horizon)
         if events.size:
-            if self.event_tap is not None:
-                self._tap(events, lab)
             t, p = events["t"], events["p"]
-            has = lab is not None
-            if not has:
-                lab = _NO_I8
+            has = labels is not None
+            lab = labels if has else _NO_I8
         else:
             t, p, lab, has = _NO_T, _NO_I8, _NO_I8, False
-        return self._process(t, lab, p, has, horizon, start_ns)
+        result = self._process(t, lab, p, has, horizon, start_ns)
+        # The observer after the decisions: their commands are sent, their latency taken,
+        # so it never delays one (the chunk's arrays are still as they were)
+        tap = self.event_tap
+        if tap is not None and events.size:
+            try:  # (inline, not a method: a frame less per chunk)
+                tap(events, labels)
+            except Exception as exc:
+                self._tap_failed(events, exc)
+        return result
 
-    def _tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:
+    def _tap_failed(self, events: np.ndarray, exc: Exception) -> None:
         """An observer's failure never stops the control loop: reported once, then it is off."""
-        try:
-            self.event_tap(events, labels)
-        except Exception as exc:
-            self.event_tap = None
-            self._faults.report(int(events["t"][0]), "observer",
-                                f"the event tap failed and was switched off: {exc!r}")
+        self.event_tap = None
+        self._faults.report(int(events["t"][0]), "observer",
+                            f"the event tap failed and was switched off: {exc!r}")
 
     def advance_to(self, t_us: int) -> StepResult:
         """No event before ``t_us`` will come (a quiet or stalled sensor): close windows."""
