@@ -404,6 +404,10 @@ def realtime_interleaved(ea: EventArray, tmp: str, runs: int, policy: str, *,
     origin = int(ea.events["t"][0])
     ratios: dict[str, list[float]] = {"view": [], "control": []}
     p99s: dict[str, list[tuple[float, float]]] = {"view": [], "control": []}
+    # (the on - off difference at each of these percentiles: a shift of the whole
+    # distribution is a per-window cost, one of the tail alone the hand-over steps)
+    shift_q = (50, 90, 99)
+    shifts: dict[str, list[np.ndarray]] = {"view": [], "control": []}
     dropped = 0
     with _scheduling(policy, "interleaved real-time replays") as allowed:
         if not allowed:
@@ -426,6 +430,8 @@ def realtime_interleaved(ea: EventArray, tmp: str, runs: int, policy: str, *,
                 keep = (phase >= settle_us) & (start >= task.sampling_us + segment_us)
                 on = float(np.nanpercentile(lat[keep & seg_on], 99))
                 off = float(np.nanpercentile(lat[keep & ~seg_on], 99))
+                shifts[kind].append(np.nanpercentile(lat[keep & seg_on], shift_q)
+                                    - np.nanpercentile(lat[keep & ~seg_on], shift_q))
                 ratios[kind].append(on / off - 1)
                 p99s[kind].append((on, off))
     rng = np.random.default_rng(18)
@@ -439,6 +445,9 @@ def realtime_interleaved(ea: EventArray, tmp: str, runs: int, policy: str, *,
         pairs = " ".join(f"{a:.0f}/{b:.0f}" for a, b in p99s[kind])
         print(f"  {kind:<8} p99 on/off segments per replay: {pairs} us; median "
               f"{np.median(r) * 100:+.1f}% (90% interval {lo * 100:+.1f}% to {hi * 100:+.1f}%)")
+        d = np.median(np.array(shifts[kind]), axis=0)
+        print(f"  {'':<8} on - off, median over the replays: "
+              + ", ".join(f"p{q} {v:+.1f} us" for q, v in zip(shift_q, d, strict=True)))
 
 
 def main() -> None:

@@ -179,9 +179,13 @@ def test_the_outbox_never_waits_and_its_frames_arrive_whole_and_in_order():
 
 
 def test_a_batch_round_trips_through_its_header_and_buffers():
-    """What the sender encodes, the view process decodes to the same batch: events, labels,
-    F/T rows (a structured dtype), window blocks, thresholds (NaN as null) and commands."""
+    """What the sender encodes, the view process decodes to the same batch: events and labels
+    (through the shared ring), F/T rows (a structured dtype), window blocks, thresholds (NaN
+    as null) and commands."""
+    import os
+
     from evslip.io.rosbag import WRENCH_DTYPE
+    from evslip.viz.event_ring import RingReader, RingWriter
 
     rng = np.random.default_rng(7)
     ev = np.zeros(50, dtype=EVENT_DTYPE)
@@ -193,8 +197,20 @@ def test_a_batch_round_trips_through_its_header_and_buffers():
     ft["fx"] = rng.normal(size=4)
     out = rng.integers(0, 1000, (12, 5)).astype(np.int64)
     floats = rng.normal(size=(3, 5))
+    writer = RingWriter(4096)
+    reader = RingReader(os.dup(writer.fd), os.dup(writer.ack_w), writer.capacity)
+    writer.p = 100  # (the chunks start anywhere in the ring)
+    writer.events.seek(100 * EVENT_DTYPE.itemsize)
+    writer.labels.seek(100)
+    writer.take()
+    for part in (slice(0, 30), slice(30, 50)):  # (two chunks, as the tap writes them)
+        writer.write_events(ev[part])
+        writer.write_labels(lab[part])
+        writer.p += len(ev[part])
+    segments, end = writer.take()
     payload = {"truth": ([], None), "ft": ([ft[:2].tobytes(), ft[2:].tobytes()], ft.dtype),
-               "events": ([ev.tobytes()], [lab.tobytes()]), "blocks": [(out, floats, 500)],
+               "events": ([], None), "ring": (segments, end, True),
+               "blocks": [(out, floats, 500)],
                "thresholds": [rv.ThresholdRow(1000, 3.0, 1.0, float("nan"), 0.1, 1.0)],
                "commands": [(1500, 42.5)], "finish": True, "dropped": 3}
     header, buffers = rv._encode_batch(payload)
@@ -204,7 +220,10 @@ def test_a_batch_round_trips_through_its_header_and_buffers():
     wire, received = rv._recv_message(theirs, 1)
     ours.close()
     theirs.close()
-    raw = rv._decode_batch(wire, received, 1)
+    raw = rv._decode_batch(wire, received, 1, reader)
+    assert wire["ring"] == {"segments": [[100, 150]], "end": 150, "labelled": True}
+    reader.close()
+    writer.close()
     cooked = rv._cook(raw)
     assert np.array_equal(cooked["events"][0], ev) and np.array_equal(cooked["events"][1], lab)
     assert np.array_equal(cooked["ft"], ft)

@@ -287,7 +287,8 @@ def test_a_stopped_view_process_never_holds_up_the_loop(tmp_path):
     task = TaskScript(approach="baseline", sampling_us=100_000, grasp_us=0)
     pipeline = Pipeline(task, geometry=GEOM)
     view = rv.RerunView(rv.Destination(save=str(tmp_path / "v.rrd")), GEOM,
-                        window_us=task.window_us, queue_size=1000, flush_s=0.01)
+                        window_us=task.window_us, queue_size=1000, flush_s=0.01,
+                        ring_events=100_000)  # (1.6 M events: the ring fills too)
     watched = rv.watch(pipeline, view)
     os.kill(view._process.pid, signal.SIGSTOP)
     try:  # (the runner's loop, without its close: that waits for the view to finish)
@@ -300,7 +301,9 @@ def test_a_stopped_view_process_never_holds_up_the_loop(tmp_path):
     assert pipeline.n_windows == 7999  # every window processed (the last, cut short, is not)
     dropped = watched.view_report["dropped"]
     assert watched.view_report["error"] is None
-    assert dropped["events"] > 0 and dropped["windows"] > 0
+    assert dropped["events"] > 0  # (the ring is full; the steps' columns fit the socket)
     counts = rv.read_rrd_scalars(tmp_path / "v.rrd")["counts/raw/count"]
     # (a dropped step is a window, or a step with a stage change and no window)
-    assert 0 < counts[0].size < 7999 <= counts[0].size + dropped["windows"] <= 8001
+    assert 0 < counts[0].size and 7999 <= counts[0].size + dropped["windows"] <= 8001
+    images = rv.read_rrd_images(tmp_path / "v.rrd")  # (of the chunks the ring held)
+    assert 0 < len(images) < 4_000_000 // 20_000  # (20 ms images of 4 s)

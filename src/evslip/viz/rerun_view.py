@@ -10,14 +10,16 @@ layout of entities (:data:`ENTITIES`, docs/view.md) from four kinds of input:
 - a run log (:func:`log_runlog`, ``run.h5`` of ``evslip run --log``);
 - a simulator output folder (:func:`log_sim_folder`: events, F/T and the truth).
 
-Viewing never slows the control loop: on the loop's thread :class:`RerunView` only copies the
-chunk's events (the tap's arrays live only during the call) and puts references into a bounded
-queue (``put_nowait``); when the queue is full the item is dropped and counted
-(:attr:`RerunView.dropped`), never waited for. The Rerun calls run in the view's own thread,
-which batches the per-window series (``send_columns``, one call per entity per flush).
-A :class:`StepResult` is queued as it is, without a copy: its columns are views of the
-pipeline's window block, which is written once per window and replaced, not overwritten, when
-full (``FusedWindowDetector``), so they stay valid after the call.
+Viewing never slows the control loop more than its hooks cost (docs/view.md): on the loop's
+thread :class:`RerunView` writes each chunk's events and labels into a ring of shared memory
+(:mod:`evslip.viz.event_ring`) and keeps the range of window columns each step adds; a
+:class:`StepResult` needs no copy: its columns are views of the pipeline's window block, which
+is written once per window and replaced, not overwritten, when full (``FusedWindowDetector``),
+so they stay valid after the call. Every ``flush_s`` the loop's thread hands a batch to the view
+process in small steps after a window's result (the window columns, the ring's new ranges); the
+Rerun calls run there, batched (``send_columns``, one call per entity per batch). What finds no
+room (the ring full, a queue at its bound) is dropped and counted (:attr:`RerunView.dropped`),
+never waited for.
 
 Timelines: ``time``, event time in seconds from the view's origin (the first event, or the
 task's origin), and ``window``, the window index, on the per-window series.
@@ -49,6 +51,7 @@ from evslip.core import SensorGeometry
 from evslip.errors import ConfigError, EventFormatError, MissingDependencyError
 from evslip.runtime.runlog import WINDOW_DTYPE
 from evslip.runtime.stages import Stage
+from evslip.viz.event_ring import DEFAULT_RING_EVENTS, RingReader, RingWriter, read_segments
 
 APPLICATION_ID = "evslip"
 
@@ -730,17 +733,19 @@ def _apply(raw: Mapping[str, Any], lg: _Logger) -> None:
 # A message is frames on a stream socket, each an 8-byte big-endian length and that many
 # bytes: first the header (strict JSON, UTF-8: an object with ``type`` and ``buffers``, the
 # byte lengths of the raw buffers that follow, a frame each), then those buffers. Types:
-# ``init`` (the destination and the logger's settings), ``batch`` (arrays as ``{"buffer": i,
-# "dtype": ..., "shape": [...]}`` specs into the buffers; numbers, strings and lists
-# otherwise), ``end``; the view process answers ``ready`` and ``done`` (``error``: null or its
-# text). The view process never unpickles or evaluates anything: a message that is not such a
-# header is refused (:class:`EventFormatError`) and the process ends.
+# ``init`` (the destination, the logger's settings and the shared event ring's descriptors),
+# ``batch`` (arrays as ``{"buffer": i, "dtype": ..., "shape": [...]}`` specs into the buffers,
+# the events as ``"ring": {"segments": [[a, b], ...], "end": n, "labelled": bool}``, index
+# ranges of the ring and the position to acknowledge; numbers, strings and lists otherwise),
+# ``end``; the view process answers ``ready`` and ``done`` (``error``: null or its text). The
+# view process never unpickles or evaluates anything: a message that is not such a header, or
+# names ranges outside the ring, is refused (:class:`EventFormatError`) and the process ends.
 
 #: Largest header the view process reads (a batch's header is a few kB; 16 MiB is far beyond
 #: any, and bounds what a corrupt length could make it allocate).
 MAX_HEADER_BYTES = 1 << 24
-#: Largest buffer it reads (a batch's event bytes: 13 B per event, so 1 GiB is ~80 M events
-#: in one flush period, far beyond any camera's rate).
+#: Largest buffer it reads (a batch's window columns, F/T or truth rows: a few MB at most;
+#: the events go through the shared ring, :mod:`evslip.viz.event_ring`).
 MAX_BUFFER_BYTES = 1 << 30
 _MESSAGE_TYPES = ("init", "batch", "end", "ready", "done")
 _LENGTH = struct.Struct("!Q")
@@ -748,8 +753,8 @@ _LENGTH = struct.Struct("!Q")
 
 class _Gathered:
     """Byte strings that go as one buffer, written one after the other (a gathered write):
-    the sender never joins them (a join of a batch's event bytes, ~0.7 MB at 200 k ev/s,
-    took 0.3-0.9 ms on the loop's thread, mostly the fresh pages of its result)."""
+    the sender never joins them (a join of 0.7 MB took 0.3-0.9 ms on the loop's thread,
+    mostly the fresh pages of its result)."""
 
     __slots__ = ("pieces", "nbytes")
 
@@ -993,13 +998,12 @@ def _encode_batch(payload: Mapping[str, Any]) -> tuple[dict[str, Any], list[Any]
         pieces, dtype = payload[kind]
         if pieces:
             header[kind] = _pieces_spec(pieces, dtype, buffers)
-    pieces, labels = payload["events"]
-    if pieces:
-        from evslip.core import EVENT_DTYPE
-
-        header["events"] = _pieces_spec(pieces, EVENT_DTYPE, buffers)
-        if labels is not None:
-            header["labels"] = _pieces_spec(labels, np.dtype(np.int8), buffers)
+    if payload.get("ring") is not None:
+        segments, end, labelled = payload["ring"]
+        header["ring"] = {"segments": [[int(a), int(b)] for a, b in segments],
+                          "end": int(end), "labelled": bool(labelled)}
+    if payload["events"][0]:  # (a view process's events are in the ring, never here)
+        raise ValueError("a view process's batch names its events' ranges in the ring")
     header["blocks"] = [{"out": _array_spec(o, buffers), "floats": _array_spec(f, buffers),
                          "window_us": int(w)} for o, f, w in payload["blocks"]]
     header["thresholds"] = [[int(r.t_us), *(_number_or_none(getattr(r, name)) for name in
@@ -1009,28 +1013,27 @@ def _encode_batch(payload: Mapping[str, Any]) -> tuple[dict[str, Any], list[Any]
     return header, buffers
 
 
-def _decode_batch(header: Mapping[str, Any], buffers: list[bytes],
-                  index: int) -> dict[str, Any]:
-    """The raw batch (as :meth:`RerunView._payload` makes it) of a ``batch`` message."""
+def _decode_batch(header: Mapping[str, Any], buffers: list[bytes], index: int,
+                  ring: RingReader | None = None) -> dict[str, Any]:
+    """The raw batch (as :meth:`RerunView._payload` makes it) of a ``batch`` message; its
+    events read from ``ring`` where it names ranges of it."""
     raw: dict[str, Any] = {"finish": bool(_get(header, "finish", bool, index)),
                            "dropped": _get(header, "dropped", int, index)}
     for kind in ("truth", "ft"):
         if header.get(kind) is not None:
             a = _array_from(header[kind], buffers, index)
             raw[kind] = ([a.tobytes()], a.dtype)
-    if header.get("events") is not None:
-        ev = _array_from(header["events"], buffers, index)
-        from evslip.core import EVENT_DTYPE
-
-        if ev.dtype != EVENT_DTYPE or ev.ndim != 1:
-            raise _refuse(index, f"events must be a 1-d array of {EVENT_DTYPE}")
-        labels = None
-        if header.get("labels") is not None:
-            labels = _array_from(header["labels"], buffers, index)
-            if labels.shape != ev.shape or labels.dtype != np.int8:
-                raise _refuse(index, "the labels must be int8, one per event")
-        raw["events"] = ([buffers[header["events"]["buffer"]]],
-                         None if labels is None else [labels.tobytes()])
+    if header.get("ring") is not None:
+        spec = _get(header, "ring", dict, index)
+        if ring is None:
+            raise _refuse(index, "a batch names ranges of a ring that was not shared")
+        segments = read_segments(spec.get("segments"), ring.capacity)
+        if segments is None:
+            raise _refuse(index, f"'segments' must be [a, b] ranges inside the ring's "
+                                 f"{ring.capacity} events")
+        _get(spec, "end", int, index)
+        ev, lab = ring.read(segments, bool(_get(spec, "labelled", bool, index)))
+        raw["events"] = ([ev], None if lab is None else [lab])
     blocks = []
     for block in _get(header, "blocks", list, index):
         if not isinstance(block, dict):
@@ -1069,11 +1072,13 @@ def _plane_camera(camera: Any) -> PlaneCamera | None:
     return PlaneCamera(float(camera.mm_per_pixel), float(cx), float(cy))
 
 
-def _init_header(destination: Destination, logger_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """The ``init`` message: the destination and the logger's settings, field by field."""
+def _init_header(destination: Destination, logger_kwargs: Mapping[str, Any],
+                 ring: Mapping[str, int] | None = None) -> dict[str, Any]:
+    """The ``init`` message: the destination and the logger's settings, field by field, and
+    the shared event ring (:meth:`RingWriter.spec`: descriptors the view process inherits)."""
     kw = logger_kwargs
     g, gripper, camera = kw["geometry"], kw.get("gripper"), _plane_camera(kw.get("camera"))
-    return {"type": "init",
+    return {"type": "init", "ring": None if ring is None else dict(ring),
             "destination": {"save": destination.save, "web_url": destination.web_url,
                             "spawn": bool(destination.spawn), "name": str(destination.name),
                             "truth": bool(destination.truth)},
@@ -1087,6 +1092,17 @@ def _init_header(destination: Destination, logger_kwargs: Mapping[str, Any]) -> 
                        {"mm_per_pixel": camera.mm_per_pixel, "cx": camera.cx, "cy": camera.cy},
                        "marker_size_mm": None if kw.get("marker_size_mm") is None
                        else float(kw["marker_size_mm"])}}
+
+
+def _read_ring(header: Mapping[str, Any], index: int = 0) -> dict[str, int] | None:
+    """The ``init`` message's ring (``fd``, ``ack_fd``, ``capacity``) or ``None``."""
+    ring = _get(header, "ring", dict, index, optional=True)
+    if ring is None:
+        return None
+    out = {k: _get(ring, k, int, index) for k in ("fd", "ack_fd", "capacity")}
+    if out["capacity"] < 1 or out["fd"] < 0 or out["ack_fd"] < 0:
+        raise _refuse(index, f"not a ring: {ring!r}")
+    return out
 
 
 def _read_init(header: Mapping[str, Any], index: int = 0) -> tuple[Destination, dict]:
@@ -1133,11 +1149,12 @@ def _view_process(sock: socket.socket, on_open: Callable[[], Any] | None = None)
     ends it (answered ``done`` with the refusal: the stream cannot be trusted past it).
     Returns the exit code (0: no error)."""
     error = None
-    rec = lg = None
+    rec = lg = reader = None
     index = 0
     try:
         header, _ = _recv_message(sock, index)
         destination, logger_kwargs = _read_init(header, index)
+        ring = _read_ring(header, index)
     except EventFormatError as exc:
         _answer(sock, "ready", str(exc))
         return 1
@@ -1145,6 +1162,8 @@ def _view_process(sock: socket.socket, on_open: Callable[[], Any] | None = None)
         return 1
     priority = "normal"
     try:
+        if ring is not None:
+            reader = RingReader(**ring)
         rec = destination.open()
         lg = _Logger(rec, **logger_kwargs)
         if on_open is not None:
@@ -1163,7 +1182,11 @@ def _view_process(sock: socket.socket, on_open: Callable[[], Any] | None = None)
                 break
             if kind != "batch":
                 raise _refuse(index, f"a {kind!r} message where a batch or the end was due")
-            raw = _decode_batch(header, buffers, index) if error is None else None
+            raw = _decode_batch(header, buffers, index, reader) if error is None else None
+            if reader is not None:  # (read or not: that part of the ring is free again)
+                end = (header.get("ring") or {}).get("end")
+                if _is_int(end):
+                    reader.ack(end)
         except EventFormatError as exc:
             error = error or str(exc)
             break
@@ -1179,6 +1202,8 @@ def _view_process(sock: socket.socket, on_open: Callable[[], Any] | None = None)
         rec.disconnect()
     except BaseException as exc:
         error = error or repr(exc)
+    if reader is not None:
+        reader.close()
     _answer(sock, "done", error)
     return 0 if error is None else 1
 
@@ -1201,9 +1226,8 @@ def _read_answer(sock: Any, kind: str) -> dict[str, Any]:
 
 #: Bytes the loop's thread writes to the view process in one window's step at most: the
 #: kernel's copy, ~0.2-0.25 ms for 256 KiB here (cold), under the ~0.4 ms a window leaves
-#: after its result at 200 k ev/s, and a 200 k ev/s batch (0.25 s, ~0.7 MB) in three steps. A
-#: replay as fast as possible (30 times real time) carries one in ~0.5 % of its windows,
-#: under the 1 % that make its p99; smaller steps would be in more of them.
+#: after its result at 200 k ev/s. A batch is its window columns (~70 kB for 0.25 s of 0.5 ms
+#: windows), F/T and truth rows: one step in real time; the events are in the shared ring.
 PUMP_BYTES = 256 << 10
 
 #: The interpreter's switch interval while a threaded view runs (CPython's default: 5 ms), the
@@ -1218,13 +1242,16 @@ class RerunView:
     ----------
     target:
         A :class:`Destination`: the Rerun calls then run in a view process of their own (the
-        default for a live run: the loop's interpreter never waits for them). The loop's own
-        thread hands it a batch once per ``flush_s``, right after a window's result: a JSON
-        header and raw buffers (no pickle) written to a non-blocking socket, as much as it
-        takes at once, the rest at the next windows. No second thread of the loop's process
-        competes for its interpreter while the loop runs (a sender thread did: it added
-        ~70 us to the loop's real-time p99, docs/benchmarks/view.md); a thread that sleeps
-        flushes only when no window has come for two flush periods (a paused stream).
+        default for a live run: the loop's interpreter never waits for them). The chunks'
+        events and labels reach it through a ring of shared memory (:mod:`evslip.viz.
+        event_ring`: the tap writes them there); the loop's own thread hands it a batch once
+        per ``flush_s``, right after a window's result: a JSON header (the ring's new ranges)
+        and raw buffers (window columns, F/T, truth; no pickle) written to a non-blocking
+        socket, as much as it takes at once, the rest at the next windows. No second thread
+        of the loop's process competes for its interpreter while the loop runs (a sender
+        thread did: it added ~70 us to the loop's real-time p99, docs/benchmarks/view.md); a
+        thread that sleeps flushes only when no window has come for two flush periods (a
+        paused stream).
         Or a Rerun recording stream (:func:`open_recording`): the calls run in a thread of
         this process.
     geometry:
@@ -1236,9 +1263,13 @@ class RerunView:
         event time, smooth to scrub through, and enough events per image at slip rates to show
         the marker's outline; 0.5 ms windows would give 2000 sparse images per second).
     queue_size:
-        Items (event chunks, steps, F/T or truth packets) each stream's queue takes per flush
-        period before it drops (default 8192: 16 times the 512 windows of 0.25 s, so a view
-        that stalls for up to ~4 s loses nothing).
+        Items (steps, F/T or truth packets; event chunks when the view logs in this process)
+        each stream's queue takes per flush period before it drops (default 8192: 16 times
+        the 512 windows of 0.25 s, so a view that stalls for up to ~4 s loses nothing).
+    ring_events:
+        (View process) events the shared ring holds (:mod:`evslip.viz.event_ring`; default
+        2 Mi, ~10 s at 200 k ev/s): a chunk that finds no room in it (the view process has
+        not read that far yet) is dropped and counted.
     flush_s:
         Wall time between batched sends (default 0.25 s: four updates per second in the
         viewer; each send is one Rerun call per entity, ~0.3 ms of fixed cost, so batching
@@ -1259,7 +1290,8 @@ class RerunView:
                  span_ms: float = 20.0, queue_size: int = 8192, flush_s: float = 0.25,
                  threaded: bool = True, origin_us: int | None = None, gripper: Any = None,
                  camera: Any = None, marker_size_mm: float | None = None,
-                 start: bool = True, low_priority: bool = True) -> None:
+                 start: bool = True, low_priority: bool = True,
+                 ring_events: int = DEFAULT_RING_EVENTS) -> None:
         if not (isinstance(span_ms, (int, float)) and math.isfinite(span_ms) and span_ms > 0):
             raise ConfigError(f"the view's span must be a positive number of ms, got {span_ms!r}")
         if not isinstance(queue_size, int) or queue_size < 1:
@@ -1302,6 +1334,12 @@ class RerunView:
         # by a ``(block, floats, window_us)`` tuple when it changes); only a step with
         # thresholds, commands or stage changes (a few per run) is kept as the StepResult.
         self.queue_size = queue_size
+        if not isinstance(ring_events, int) or ring_events < 1:
+            raise ConfigError(f"ring_events must be a positive integer, got {ring_events!r}")
+        self.ring_events = ring_events
+        # (view process) the chunks' events and labels go through shared memory: the tap
+        # writes them there, a batch names the ranges (see evslip.viz.event_ring)
+        self._ring: RingWriter | None = None
         # The queues of the current round (one attribute, read once per hook call, so a hook
         # never mixes two rounds): the sender swaps in fresh ones every flush and handles the
         # round it retired the time before (by then no hook can still be appending to it),
@@ -1309,6 +1347,12 @@ class RerunView:
         self._round = _new_round()
         self._retired: tuple | None = None
         self._block: Any = None  # the window block the loop announced last
+        # (view process) the steps' columns since the last take: [_lo, _hi) of _block; the
+        # loop's step only moves _hi (a step's range follows the one before it in a block)
+        self._lo = self._hi = 0
+        self._busy = False  # (a batch is prepared or being written: step on every window)
+        if self.in_process:
+            self.step = self._step_range  # type: ignore[method-assign]
         self._sender_block: Any = None  # ... and the one the sender has read to
         self._labelled: bool | None = None
         self._dtypes: dict[str, np.dtype] = {}
@@ -1357,18 +1401,32 @@ class RerunView:
         except OSError:
             pass
         try:
+            ring = self._ring = RingWriter(self.ring_events)
+        except (OSError, ValueError) as exc:
+            ours.close()
+            theirs.close()
+            raise ConfigError(f"the view could not map {self.ring_events} events of shared "
+                              f"memory: {exc}") from None
+        try:
             self._process = subprocess.Popen(
                 [sys.executable, "-m", "evslip.viz.view_process", str(theirs.fileno())]
                 + ([] if self.low_priority else ["--normal-priority"]),
-                pass_fds=[theirs.fileno()], stdin=subprocess.DEVNULL)
+                pass_fds=[theirs.fileno(), ring.fd, ring.ack_w], stdin=subprocess.DEVNULL)
             # (no PR_SET_PDEATHSIG: it fires when the *thread* that started the child ends,
             # e.g. the ROS 1 callback thread of a connection that closes; the view process
             # ends when its socket closes, however this process ends)
+        except BaseException:
+            self._ring = None
+            ring.close()
+            ours.close()
+            raise
         finally:
             theirs.close()
+        spec = ring.spec()
+        ring.close_child_ends()
         self._sock = ours
         try:
-            _send_message(ours, _init_header(self.destination, self._logger_kwargs))
+            _send_message(ours, _init_header(self.destination, self._logger_kwargs, spec))
             try:
                 ready = _read_answer(ours, "ready")
                 error, self.priority = ready["error"], str(ready.get("priority"))
@@ -1376,18 +1434,33 @@ class RerunView:
                 raise ConfigError(f"the view process did not start within {timeout_s:g} s"
                                   ) from None
         except (EOFError, OSError, EventFormatError) as exc:
-            self._process.kill()
+            self._abandon()
             raise ConfigError(f"the view process ended at its start ({exc!r}); its errors are "
                               "on stderr") from None
         except ConfigError:
-            self._process.kill()
+            self._abandon()
             raise
         if error is not None:
-            self._process.wait(5)
+            self._abandon(wait_s=5)
             raise ConfigError(f"the view could not open its destination: {error}")
         ours.settimeout(0.0)  # (non-blocking: the loop's thread writes what it takes)
         self._outbox = _Outbox(ours)
         self._next_flush = self._last_step = time.monotonic()
+
+    def _abandon(self, wait_s: float | None = None) -> None:
+        """(A start that failed) end the view process, free the ring and the socket."""
+        if wait_s is None:
+            self._process.kill()
+        try:
+            self._process.wait(wait_s)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            self._process.wait()
+        if self._ring is not None:
+            self._ring.close()
+            self._ring = None
+        if self._sock is not None:
+            self._sock.close()
 
     @property
     def n_dropped(self) -> int:
@@ -1396,8 +1469,32 @@ class RerunView:
     # -- loop-thread hooks (never block) -------------------------------------------------------
     def tap(self, events: np.ndarray, labels: np.ndarray | None) -> None:
         """The pipeline's ``event_tap``: copies the chunk (its arrays live only during the
-        call) and queues it. The copy is ``tobytes`` (0.1 us for 100 events; ``ndarray.copy``
-        of the 13-byte unaligned event record takes ~4 us)."""
+        call). With a view process, into the shared ring (two memcpys, nothing allocated;
+        no room: dropped, counted); else as ``tobytes`` into the queue (0.1 us for 100
+        events; ``ndarray.copy`` of the 13-byte unaligned event record takes ~4 us)."""
+        ring = self._ring
+        if ring is not None:
+            n = len(events)
+            if ring.p + n > ring.end and not self._room(ring, n):
+                self.dropped["events"] += 1
+                return
+            try:
+                ring.write_events(events)
+            except BufferError:  # (a strided view: made contiguous)
+                ring.write_events(np.ascontiguousarray(events))
+            labelled = self._labelled
+            if labelled is None:  # (a pipeline labels every chunk or none)
+                labelled = self._labelled = labels is not None
+            if labelled:
+                if labels is None:  # (flat, if one chunk lacks them)
+                    ring.write_labels(bytes(n))
+                else:
+                    try:
+                        ring.write_labels(labels)
+                    except BufferError:
+                        ring.write_labels(np.ascontiguousarray(labels))
+            ring.p += n
+            return
         qs, labels_q, _ = self._round  # (read once: a hook never mixes two rounds)
         q = qs["events"]
         if len(q) >= self.queue_size:
@@ -1412,6 +1509,17 @@ class RerunView:
             labels_q.append(labels.tobytes() if labels is not None else bytes(len(events)))
         if not self.threaded:
             self._now()
+
+    def _room(self, ring: RingWriter, n: int) -> bool:
+        """(Tap, rare) room for ``n`` events: a wrap to the ring's start, which the idle
+        thread must not see half done; if it is flushing just now, the chunk is dropped
+        rather than waited for."""
+        if not self._flush_lock.acquire(blocking=False):
+            return False
+        try:
+            return ring.room(n)
+        finally:
+            self._flush_lock.release()
 
     def step(self, result: Any) -> None:
         """A :class:`~evslip.runtime.pipeline.StepResult` (see the module docstring: its
@@ -1440,6 +1548,63 @@ class RerunView:
         if self._outbox is not None:
             self._tick()
 
+    def _step_range(self, result: Any) -> None:
+        """(View process) :meth:`step` as the loop's thread runs it per window: the step's
+        columns extend the range since the last take (one store); a new block, thresholds,
+        commands or stage changes (a few per run) go to the window queue as before. Then the
+        hand-over's next step, if one is due: the clock is read, nothing more, on the other
+        windows."""
+        block, floats, a, b = result.columns()
+        if block is not self._block or result.thresholds or result.commands \
+                or result.stage_changes or a != self._hi:
+            self._mark(result, block, floats, a, b)
+        else:
+            self._hi = b
+        now = self._last_step = time.monotonic()
+        if self._busy or now >= self._next_flush:
+            self._tick()
+
+    def _mark(self, result: Any, block: Any, floats: Any, a: int, b: int) -> None:
+        """(Loop's thread, rare) close the range so far into the window queue, then queue
+        what this step brings: a new block's announcement, the step itself if it carries
+        thresholds, commands or stage changes, or the start of a new range. Waits for the
+        idle thread's flush step if it is in one (at most one step: it releases the lock
+        between them)."""
+        with self._flush_lock:
+            special = result.thresholds or result.commands or result.stage_changes
+            if a == b and not special:
+                return
+            self._close_range()
+            q = self._round[0]["windows"]
+            if block is not self._block:
+                self._block = block
+                if q and isinstance(q[-1], tuple):  # (a block none of whose columns went)
+                    q.pop()
+                q.append((block, floats, result.window_us))
+            if special:  # (its columns go with it: kept, never dropped)
+                q.append(result)
+                self._lo = self._hi = b
+            else:
+                self._lo, self._hi = a, b
+
+    def _close_range(self) -> None:
+        """(Under the flush lock) the columns ``[_lo, _hi)`` into the current round's window
+        queue, as many as it still takes (``queue_size`` windows a round; the rest dropped,
+        counted: the view is behind)."""
+        lo, hi = self._lo, self._hi
+        self._lo = hi
+        if hi <= lo:
+            return
+        qs, _, n_windows = self._round
+        room = max(0, self.queue_size - n_windows[0])
+        if hi - lo > room:
+            self.dropped["windows"] += hi - lo - room
+            hi = lo + room
+            if hi == lo:
+                return
+        n_windows[0] += hi - lo
+        qs["windows"].append((lo << 32) | hi)
+
     def _tick(self) -> None:
         """(Loop's thread, after a window's result: the next window is not due yet unless the
         loop is behind.) Write on what is pending, or hand over a batch when one is due."""
@@ -1447,6 +1612,7 @@ class RerunView:
         outbox = self._outbox  # (read once: a failing write elsewhere sets it to None)
         if outbox is None or (not outbox.pending and self._prepared is None
                               and now < self._next_flush):
+            self._busy = False
             return
         if not self._flush_lock.acquire(blocking=False):
             return  # (the idle thread is flushing)
@@ -1478,10 +1644,14 @@ class RerunView:
                 self._prepared = None
             elif now >= self._next_flush:
                 self._next_flush = now + self.flush_s
+                if self._ring is not None:  # (what the view has read is free again)
+                    self._ring.poll()
                 self._prepared = self._payload()
+            self._busy = bool(outbox.pending) or self._prepared is not None
         except OSError as exc:  # the view process is gone: the loop goes on (reported at close)
             self.error = self.error or exc
             self._outbox = None
+            self._busy = False
             self._round, self._retired = _new_round(), None
 
     def _rows(self, kind: str, rows: np.ndarray | None) -> None:
@@ -1517,6 +1687,8 @@ class RerunView:
         the view as briefly as can be. A threaded view sends the
         round it retired at its previous flush (0.25 s later than it was queued); ``finish``
         and ``now`` (not threaded) take the current round too."""
+        if self.in_process:  # (the steps' range so far, into the round it belongs to)
+            self._close_range()
         current, self._round = self._round, _new_round()
         rounds = [r for r in (self._retired,) if r is not None]
         if finish or now or not self.threaded:
@@ -1531,7 +1703,11 @@ class RerunView:
                 parts[kind] += q
             parts["labels"] += labels
         blocks, thresholds, commands = self._window_pieces(parts["windows"])
-        return {"truth": (parts["truth"], self._dtypes.get("truth")),
+        ring = None
+        if self._ring is not None:  # (events up to now: their bytes are in the ring already)
+            segments, end = self._ring.take()
+            ring = (segments, end, bool(self._labelled))
+        return {"truth": (parts["truth"], self._dtypes.get("truth")), "ring": ring,
                 "ft": (parts["ft"], self._dtypes.get("ft")),
                 "events": (parts["events"], parts["labels"] if self._labelled else None),
                 "blocks": blocks, "thresholds": thresholds, "commands": commands,
@@ -1596,17 +1772,19 @@ class RerunView:
             self._wake.wait(self.flush_s)
             if self._stop or self._outbox is None:
                 continue
-            if time.monotonic() - self._last_step > 2 * self.flush_s:
-                with self._flush_lock:
-                    for _ in range(64):  # (a few steps a period: the loop is idle)
-                        if self._outbox is None:
-                            break
-                        now = time.monotonic()
-                        self._next_flush = min(self._next_flush, now)
-                        self._flush(now)
-                        if (self._outbox is not None and not self._outbox.pending
-                                and self._prepared is None):
-                            break
+            for _ in range(64):  # (a few steps a period while the loop is idle)
+                now = time.monotonic()
+                if now - self._last_step <= 2 * self.flush_s:
+                    break
+                with self._flush_lock:  # (a step at a time: a window that comes waits
+                    # for one at most, in the loop's rare path, :meth:`_mark`)
+                    if self._outbox is None:
+                        break
+                    self._next_flush = min(self._next_flush, now)
+                    self._flush(now)
+                    if (self._outbox is not None and not self._outbox.pending
+                            and self._prepared is None):
+                        break
 
     def close(self, *, timeout_s: float = 60.0) -> dict[str, Any]:
         """Send what is queued, flush the recording (end the view process); returns
@@ -1666,6 +1844,8 @@ class RerunView:
                     self._process.kill()
                     self._process.wait()
                 sock.close()
+                if self._ring is not None:
+                    self._ring.close()
             elif self.recording is not None:
                 self.recording.flush()
         error = self.error
@@ -1724,12 +1904,15 @@ class ViewedPipeline:
     :func:`evslip.runtime.runner.run` still flushes the view). See :func:`watch`.
     """
 
-    __slots__ = ("_pipeline", "_view", "view_report")
+    __slots__ = ("_pipeline", "_view", "view_report", "_feed", "_step")
 
     def __init__(self, pipeline: Any, view: RerunView) -> None:
         object.__setattr__(self, "_pipeline", pipeline)
         object.__setattr__(self, "_view", view)
         object.__setattr__(self, "view_report", None)
+        # (looked up once: this runs every window)
+        object.__setattr__(self, "_feed", pipeline.feed)
+        object.__setattr__(self, "_step", view.step)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._pipeline, name)
@@ -1747,11 +1930,10 @@ class ViewedPipeline:
 
     def feed(self, events: np.ndarray, *, until_us: int | None = None,
              wrench: np.ndarray | None = None) -> Any:
-        step = self._pipeline.feed(events, until_us=until_us, wrench=wrench)
-        view = self._view
+        step = self._feed(events, until_us=until_us, wrench=wrench)
         if wrench is not None:
-            view.wrench(wrench)
-        view.step(step)
+            self._view.wrench(wrench)
+        self._step(step)
         return step
 
     def advance_to(self, t_us: int) -> Any:
