@@ -105,9 +105,21 @@ def test_an_old_acknowledgement_never_frees_a_new_lap(ring):
 
 
 @pytest.mark.parametrize("spec", [None, [[0, 5000]], [[-1, 3]], [[3, 2]], [[0, True]],
-                                  [[0, 1, 2]], "0:3"])
-def test_segments_outside_the_ring_are_refused(spec):
+                                  [[0, 1, 2]], "0:3", [[0, 10], [5, 20]], [[0, 10], [0, 10]],
+                                  [[k, k + 1] for k in range(9)]],
+                         ids=["none", "beyond", "negative", "reversed", "bool", "triple",
+                              "text", "overlap", "twice", "too-many"])
+def test_segments_outside_the_ring_or_overlapping_are_refused(spec):
+    """(Overlapping ranges could make the view process copy the ring over and over.)"""
     assert read_segments(spec, 4096) is None
+    assert read_segments([[3000, 4096], [0, 1000]], 4096) == [(3000, 4096), (0, 1000)]
+
+
+@pytest.mark.parametrize("ring", [None, [], "x", {"end": -1}, {"end": 1 << 64}, {"end": 1.5},
+                                  {"end": True}])
+def test_a_ring_end_that_is_not_a_position_is_none(ring):
+    assert rv._ring_end({"ring": ring}) is None
+    assert rv._ring_end({"ring": {"end": (1 << 64) - 1}}) == (1 << 64) - 1
 
 
 def test_a_batch_naming_ranges_outside_the_ring_is_refused(ring):
@@ -120,5 +132,38 @@ def test_a_batch_naming_ranges_outside_the_ring_is_refused(ring):
     with pytest.raises(EventFormatError, match="not shared"):
         rv._decode_batch(header, [], 1, None)
     header["ring"]["segments"] = [[0, 2]]
+    for end in (-1, 1 << 64):  # (an acknowledgement is an unsigned 64-bit count)
+        header["ring"]["end"] = end
+        with pytest.raises(EventFormatError, match="'end' must be a position"):
+            rv._decode_batch(header, [], 1, reader)
+    header["ring"]["end"] = 5
+    header["ring"]["segments"] = [[0, 2]]
     raw = rv._decode_batch(header, [], 1, reader)
     assert [len(b) for b in raw["events"][0]] == [2 * EVENT_DTYPE.itemsize]
+
+
+def test_a_strided_chunk_tapped_before_the_start_is_in_the_ring(tmp_path):
+    """The ring exists from the view's creation (a tap before ``start`` writes into it), and a
+    chunk that is a strided view (an approach without features passes the caller's array on
+    as it is) is written as its events, not refused."""
+    from evslip.core import SensorGeometry
+
+    rng = np.random.default_rng(6)
+    ev, lab = _chunk(rng, 400, 0)
+    view = rv.RerunView(rv.Destination(save=str(tmp_path / "v.rrd")), SensorGeometry(240, 180),
+                        window_us=500, start=False, ring_events=4096)
+    try:
+        view.tap(ev[::2], lab[::2])
+        view.tap(ev[1::2], None)  # (labelled once: a chunk without labels is flat)
+        segments, end = view._ring.take()
+        reader = RingReader(os.dup(view._ring.fd), os.dup(view._ring.ack_w),
+                            view._ring.capacity)
+        got_ev, got_lab = reader.read(segments, True)
+        reader.close()
+    finally:
+        view.close()
+    assert end == 400 and view.n_dropped == 0 and view._ring is None  # (closed at close)
+    np.testing.assert_array_equal(np.frombuffer(got_ev, EVENT_DTYPE),
+                                  np.concatenate([ev[::2], ev[1::2]]))
+    np.testing.assert_array_equal(np.frombuffer(got_lab, np.int8),
+                                  np.concatenate([lab[::2], np.zeros(200, np.int8)]))

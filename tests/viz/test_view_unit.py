@@ -307,3 +307,32 @@ def test_a_stopped_view_process_never_holds_up_the_loop(tmp_path):
     assert 0 < counts[0].size and 7999 <= counts[0].size + dropped["windows"] <= 8001
     images = rv.read_rrd_images(tmp_path / "v.rrd")  # (of the chunks the ring held)
     assert 0 < len(images) < 4_000_000 // 20_000  # (20 ms images of 4 s)
+
+
+def test_a_failure_of_the_views_own_code_stops_the_view_not_the_loop(tmp_path, monkeypatch):
+    """An exception in the hand-over (here the batch encoder) on the loop's thread: the loop
+    processes every window, the view stops and reports the error at close, which still
+    ends the view process."""
+    from evslip.core import EventArray
+    from evslip.runtime.pipeline import Pipeline
+    from evslip.runtime.sources import ReplaySource
+    from evslip.runtime.stages import TaskScript
+
+    ev, _ = _events(40_000, seed=8, t_max=1_000_000)
+    task = TaskScript(approach="baseline", sampling_us=100_000, grasp_us=0)
+    pipeline = Pipeline(task, geometry=GEOM)
+    view = rv.RerunView(rv.Destination(save=str(tmp_path / "v.rrd")), GEOM,
+                        window_us=task.window_us, flush_s=0.0, low_priority=False)
+    watched = rv.watch(pipeline, view)
+
+    def fails(payload):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(rv, "_encode_batch", fails)
+    for packet in ReplaySource(EventArray(ev, GEOM), window_us=task.window_us):
+        watched.feed(packet.events, until_us=packet.until_us)
+    watched.finish()
+    watched.close()
+    assert pipeline.n_windows == 1999
+    assert "boom" in watched.view_report["error"]
+    assert view._process.returncode is not None and view._ring is None

@@ -28,7 +28,8 @@ from typing import Any
 from evslip.core import EVENT_DTYPE
 from evslip.errors import ConfigError
 
-__all__ = ["RingWriter", "RingReader", "DEFAULT_RING_EVENTS"]
+__all__ = ["RingWriter", "RingReader", "DEFAULT_RING_EVENTS", "MAX_POSITION",
+           "read_segments"]
 
 #: Events the ring holds (2 Mi: 27 MiB of events and 2 MiB of labels): ~10 s at 200 k ev/s, so
 #: a view process that stalls for seconds loses nothing; a replay as fast as possible
@@ -77,19 +78,23 @@ class RingWriter:
         self.capacity = _granule(capacity)
         ev_bytes = self.capacity * EVENT_DTYPE.itemsize
         self.fd = _shared_file(ev_bytes + self.capacity)
+        maps: list[mmap.mmap] = []
         try:
-            self.events = mmap.mmap(self.fd, ev_bytes)
-            self.labels = mmap.mmap(self.fd, self.capacity, offset=ev_bytes)
+            maps.append(mmap.mmap(self.fd, ev_bytes))
+            maps.append(mmap.mmap(self.fd, self.capacity, offset=ev_bytes))
+            ack_r, self.ack_w = os.pipe()
         except (OSError, ValueError):
+            for mm in maps:
+                mm.close()
             os.close(self.fd)
             raise
-        for mm in (self.events, self.labels):  # (every page in now, not in a window)
+        self.events, self.labels = maps
+        for mm in maps:  # (every page in now, not in a window)
             while mm.tell() < len(mm):
                 mm.write(_ZEROS[:len(mm) - mm.tell()])
             mm.seek(0)
         #: The loop's two copies (bound once: they run every chunk).
         self.write_events, self.write_labels = self.events.write, self.labels.write
-        ack_r, self.ack_w = os.pipe()
         os.set_blocking(ack_r, False)
         self._ack = ack_r
         #: Index of the next write in the ring, and the linear position of index 0 (the lap).
@@ -214,9 +219,11 @@ class RingReader:
 
 
 def read_segments(spec: Any, capacity: int) -> list[tuple[int, int]] | None:
-    """``spec`` as a list of ``(a, b)`` index ranges inside a ring of ``capacity``, or
-    ``None`` when it is not one (a malformed message)."""
-    if not isinstance(spec, list):
+    """``spec`` as a list of ``(a, b)`` index ranges inside a ring of ``capacity``, disjoint
+    and ``capacity`` events in all at most (what a writer names between two takes: one wrap
+    at most), or ``None`` when it is not one (a malformed message: overlapping ranges could
+    make the reader copy the ring over and over)."""
+    if not isinstance(spec, list) or len(spec) > 8:
         return None
     out = []
     for item in spec:
@@ -227,4 +234,11 @@ def read_segments(spec: Any, capacity: int) -> list[tuple[int, int]] | None:
         if not 0 <= a <= b <= capacity:
             return None
         out.append((a, b))
+    ordered = sorted(out)
+    if any(b0 > a1 for (_, b0), (a1, _) in zip(ordered, ordered[1:], strict=False)):
+        return None
     return out
+
+
+#: Largest linear position an acknowledgement carries (an unsigned 64-bit count).
+MAX_POSITION = (1 << 64) - 1

@@ -51,7 +51,13 @@ from evslip.core import SensorGeometry
 from evslip.errors import ConfigError, EventFormatError, MissingDependencyError
 from evslip.runtime.runlog import WINDOW_DTYPE
 from evslip.runtime.stages import Stage
-from evslip.viz.event_ring import DEFAULT_RING_EVENTS, RingReader, RingWriter, read_segments
+from evslip.viz.event_ring import (
+    DEFAULT_RING_EVENTS,
+    MAX_POSITION,
+    RingReader,
+    RingWriter,
+    read_segments,
+)
 
 APPLICATION_ID = "evslip"
 
@@ -1013,6 +1019,14 @@ def _encode_batch(payload: Mapping[str, Any]) -> tuple[dict[str, Any], list[Any]
     return header, buffers
 
 
+def _ring_end(header: Mapping[str, Any]) -> int | None:
+    """The position a batch's ring ranges end at, or ``None`` if it names none (or not a
+    position: checked before a batch is decoded, and where it is not decoded)."""
+    spec = header.get("ring")
+    end = spec.get("end") if isinstance(spec, dict) else None
+    return end if _is_int(end) and 0 <= end <= MAX_POSITION else None
+
+
 def _decode_batch(header: Mapping[str, Any], buffers: list[bytes], index: int,
                   ring: RingReader | None = None) -> dict[str, Any]:
     """The raw batch (as :meth:`RerunView._payload` makes it) of a ``batch`` message; its
@@ -1029,9 +1043,11 @@ def _decode_batch(header: Mapping[str, Any], buffers: list[bytes], index: int,
             raise _refuse(index, "a batch names ranges of a ring that was not shared")
         segments = read_segments(spec.get("segments"), ring.capacity)
         if segments is None:
-            raise _refuse(index, f"'segments' must be [a, b] ranges inside the ring's "
-                                 f"{ring.capacity} events")
-        _get(spec, "end", int, index)
+            raise _refuse(index, f"'segments' must be disjoint [a, b] ranges inside the "
+                                 f"ring's {ring.capacity} events")
+        if _ring_end(header) is None:
+            raise _refuse(index, f"the ring's 'end' must be a position from 0 to "
+                                 f"{MAX_POSITION}, got {spec.get('end')!r}")
         ev, lab = ring.read(segments, bool(_get(spec, "labelled", bool, index)))
         raw["events"] = ([ev], None if lab is None else [lab])
     blocks = []
@@ -1183,10 +1199,9 @@ def _view_process(sock: socket.socket, on_open: Callable[[], Any] | None = None)
             if kind != "batch":
                 raise _refuse(index, f"a {kind!r} message where a batch or the end was due")
             raw = _decode_batch(header, buffers, index, reader) if error is None else None
-            if reader is not None:  # (read or not: that part of the ring is free again)
-                end = (header.get("ring") or {}).get("end")
-                if _is_int(end):
-                    reader.ack(end)
+            end = _ring_end(header)  # (read or not: that part of the ring is free again)
+            if reader is not None and end is not None:
+                reader.ack(end)
         except EventFormatError as exc:
             error = error or str(exc)
             break
@@ -1340,6 +1355,12 @@ class RerunView:
         # (view process) the chunks' events and labels go through shared memory: the tap
         # writes them there, a batch names the ranges (see evslip.viz.event_ring)
         self._ring: RingWriter | None = None
+        if self.in_process:
+            try:
+                self._ring = RingWriter(ring_events)
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"the view could not map {ring_events} events of shared "
+                                  f"memory: {exc}") from None
         # The queues of the current round (one attribute, read once per hook call, so a hook
         # never mixes two rounds): the sender swaps in fresh ones every flush and handles the
         # round it retired the time before (by then no hook can still be appending to it),
@@ -1400,13 +1421,7 @@ class RerunView:
             ours.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
         except OSError:
             pass
-        try:
-            ring = self._ring = RingWriter(self.ring_events)
-        except (OSError, ValueError) as exc:
-            ours.close()
-            theirs.close()
-            raise ConfigError(f"the view could not map {self.ring_events} events of shared "
-                              f"memory: {exc}") from None
+        ring = self._ring
         try:
             self._process = subprocess.Popen(
                 [sys.executable, "-m", "evslip.viz.view_process", str(theirs.fileno())]
@@ -1480,7 +1495,7 @@ class RerunView:
                 return
             try:
                 ring.write_events(events)
-            except BufferError:  # (a strided view: made contiguous)
+            except (BufferError, ValueError):  # (a strided view: made contiguous)
                 ring.write_events(np.ascontiguousarray(events))
             labelled = self._labelled
             if labelled is None:  # (a pipeline labels every chunk or none)
@@ -1491,7 +1506,7 @@ class RerunView:
                 else:
                     try:
                         ring.write_labels(labels)
-                    except BufferError:
+                    except (BufferError, ValueError):
                         ring.write_labels(np.ascontiguousarray(labels))
             ring.p += n
             return
@@ -1612,7 +1627,6 @@ class RerunView:
         outbox = self._outbox  # (read once: a failing write elsewhere sets it to None)
         if outbox is None or (not outbox.pending and self._prepared is None
                               and now < self._next_flush):
-            self._busy = False
             return
         if not self._flush_lock.acquire(blocking=False):
             return  # (the idle thread is flushing)
@@ -1648,7 +1662,8 @@ class RerunView:
                     self._ring.poll()
                 self._prepared = self._payload()
             self._busy = bool(outbox.pending) or self._prepared is not None
-        except OSError as exc:  # the view process is gone: the loop goes on (reported at close)
+        except Exception as exc:  # the view process is gone (OSError), or the view's own code
+            # failed: the loop goes on, the view stops (reported at close)
             self.error = self.error or exc
             self._outbox = None
             self._busy = False
@@ -1826,6 +1841,13 @@ class RerunView:
                                                 f"batch within {timeout_s:g} s")
                 except (OSError, EOFError) as exc:  # it ended: its answer may still be there
                     self.error = self.error or exc
+                except Exception as exc:  # (the view's own code failed: end it all the same)
+                    self.error = self.error or exc
+                    try:
+                        sock.settimeout(timeout_s)
+                        _send_message(sock, {"type": "end"})
+                    except OSError:
+                        pass
                 try:
                     sock.settimeout(timeout_s)
                     error = _read_answer(sock, "done")["error"]
@@ -1844,10 +1866,11 @@ class RerunView:
                     self._process.kill()
                     self._process.wait()
                 sock.close()
-                if self._ring is not None:
-                    self._ring.close()
             elif self.recording is not None:
                 self.recording.flush()
+            if self._ring is not None:  # (after the view process: it read the last ranges)
+                ring, self._ring = self._ring, None
+                ring.close()
         error = self.error
         return {"dropped": dict(self.dropped),
                 "error": None if error is None else (error if isinstance(error, str)
