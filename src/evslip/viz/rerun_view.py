@@ -1577,7 +1577,7 @@ class RerunView:
             self._hi = b
         now = self._last_step = time.monotonic()
         if self._busy or now >= self._next_flush:
-            self._tick()
+            self._tick(now)
 
     def _mark(self, result: Any, block: Any, floats: Any, a: int, b: int) -> None:
         """(Loop's thread, rare) close the range so far into the window queue, then queue
@@ -1620,10 +1620,12 @@ class RerunView:
         n_windows[0] += hi - lo
         qs["windows"].append((lo << 32) | hi)
 
-    def _tick(self) -> None:
+    def _tick(self, now: float | None = None) -> None:
         """(Loop's thread, after a window's result: the next window is not due yet unless the
-        loop is behind.) Write on what is pending, or hand over a batch when one is due."""
-        now = self._last_step = time.monotonic()
+        loop is behind.) Write on what is pending, or hand over a batch when one is due.
+        ``now``: the clock the caller has just read (it is read here otherwise)."""
+        if now is None:
+            now = self._last_step = time.monotonic()
         outbox = self._outbox  # (read once: a failing write elsewhere sets it to None)
         if outbox is None or (not outbox.pending and self._prepared is None
                               and now < self._next_flush):

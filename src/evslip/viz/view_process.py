@@ -6,8 +6,10 @@ spawned children import the parent's main module: a script without an ``if __nam
 "__main__"`` guard would run again in them). ``FD`` is the child's end of the socket. Every
 message is length-prefixed frames: a strict-JSON header, then raw byte buffers (their lengths
 in the header):
-``init`` (the destination and the logger's settings, field by field), then ``batch`` messages,
-then ``end`` (see :func:`evslip.viz.rerun_view._view_process`). Nothing is unpickled or
+``init`` (the destination, the logger's settings, field by field, and the shared event ring's
+descriptors, which this process inherits: :mod:`evslip.viz.event_ring`), then ``batch``
+messages (the ring's ranges to read), then ``end`` (see
+:func:`evslip.viz.rerun_view._view_process`). Nothing is unpickled or
 evaluated: a message that is not such a header is refused and the process ends, exit code 1.
 """
 
